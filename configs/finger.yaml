@@ -1,0 +1,207 @@
+# The index finger model shared by every study: anatomy (used by both the FE and the
+# multibody model) and the multibody muscles. Study configs `extends:` this file.
+#
+# Frames (see README "Frames and sign conventions"): world = metacarpal frame, x distal
+# along the metacarpal, z dorsal, y radial (right hand). Phalanx frames sit at the centre
+# of their proximal joint, aligned with the world at the rest posture. Flexion positive.
+
+description: Index finger, Jadelis et al. 2023 (J Biomech 111725) multibody side
+
+anatomy:
+  # Segment lengths: An et al. 1983 (as used by Wu et al. 2008), cited in the issue and
+  # ../shared NOTES. Masses: Wu et al. 2008. Radii: chosen so that a solid cylinder of
+  # density 1.1 g/cm^3 has the Wu et al. mass (r = sqrt(m / (rho pi L))); they set the
+  # inertia only. Bone radii: dorsal half-height of the phalangeal shafts, assumed
+  # (about the extensor moment arms below; the FE model refines them).
+  metacarpal:
+    length_mm: 68.0        # assumed: typical adult second metacarpal; fixes only the MCP position
+    radius_mm: 10.0        # fixed body, inertia unused
+    bone_radius_mm: 5.0
+  proximal:
+    length_mm: 43.6
+    radius_mm: 10.1
+    mass_g: 15.5
+    bone_radius_mm: 4.0
+  middle:
+    length_mm: 24.7
+    radius_mm: 8.9
+    mass_g: 6.79
+    bone_radius_mm: 3.2
+  distal:
+    length_mm: 19.7
+    radius_mm: 7.6
+    mass_g: 3.91
+    bone_radius_mm: 2.5
+  # Joint axes: effective flexion axes are close to, but not exactly, perpendicular to the
+  # bones (Hollister & Giurintano 1993, cited in the reference study). The Barry et al. 2018
+  # axes are not public, so small obliquities (about 3 deg) are assumed here; axes are
+  # normalised at load. Limits: about the normal active range of motion (assumed).
+  mcp:
+    axis: [0.05, 1.0, 0.0]
+    lower_deg: -45.0
+    upper_deg: 90.0
+  mcp_abduction:
+    axis: [0.0, 0.0, 1.0]
+    lower_deg: -30.0
+    upper_deg: 30.0
+    locked: true           # locked in the reference study (section 2.1)
+  pip:
+    axis: [0.0, 1.0, 0.05]
+    lower_deg: -10.0
+    upper_deg: 110.0
+  dip:
+    axis: [0.0, 1.0, -0.05]
+    lower_deg: -20.0
+    upper_deg: 90.0
+  density_g_cm3: 1.1
+
+mbd:
+  gravity_m_s2: [0.0, 0.0, -9.81]
+  muscle_model:
+    tendon: compliant
+  passive:
+    enabled: true
+    joints:
+      # Mid-range stiffness: MCP 0.033-0.047 Nm/rad (Frontiers Bioeng Biotechnol 2020,
+      # doi:10.3389/fbioe.2020.592637), PIP about 0.029 Nm/rad (Dionysian et al. 2005);
+      # DIP not found in the sources at hand, assumed below the PIP. The exponents make the
+      # stiffness about 10x larger 60 deg from neutral (end-range 5-20x mid-range), damping
+      # within 0.0017-0.0031 Nms/rad (Jindrich et al. 2004). Neutral angles assumed 0.
+      mcp: {stiffness_Nm_per_rad: 0.040, flexion_exponent_per_rad: 2.85, extension_exponent_per_rad: 2.85, damping_Nms_per_rad: 0.0024}
+      pip: {stiffness_Nm_per_rad: 0.029, flexion_exponent_per_rad: 2.85, extension_exponent_per_rad: 2.85, damping_Nms_per_rad: 0.0024}
+      dip: {stiffness_Nm_per_rad: 0.020, flexion_exponent_per_rad: 2.85, extension_exponent_per_rad: 2.85, damping_Nms_per_rad: 0.0017}
+  # Hill parameters: Table 3 of the reference study (Jacobson 1992, Pearlman 2004,
+  # Triandafilou 2011, Zajac 1989), transcribed as given (metres).
+  # Paths: the Barry et al. 2018 path points are not public. Ours route each tendon with
+  # via points on the bones and wrapping cylinders coaxial with the joint axes, so that the
+  # moment arms are in the range reported for the index finger (An et al. 1983; Brook et al.
+  # 1995): EDC/EI extend MCP (~8 mm), PIP (central slip, ~3.5 mm) and DIP (terminal slip,
+  # ~2.5 mm); LUM and FPI flex the MCP (~9 and ~6 mm) and extend PIP/DIP through the lateral
+  # bands (~2.8 and ~2.3 mm). Each origin lies on the line of the tendon proximal to the
+  # metacarpal head, placed (scripts in benchmarks/ do not move it) so that the fibre is at
+  # optimal length with a just-slack tendon at the validation posture MCP 0, PIP 45, DIP 30:
+  # l_MT = l_Ts + l_opt cos(alpha).
+  muscles:
+    FDP:
+      max_isometric_force_N: 79.12
+      optimal_fiber_length_m: 0.075
+      tendon_slack_length_m: 0.26812
+      pennation_angle_deg: 7.0
+      source: Table 3 of Jadelis et al. 2023; volar midline through the A2/A4 pulleys
+      path:
+        - {body: metacarpal, location_mm: [-209.2, 0.0, -11.3]}
+        - {body: metacarpal, location_mm: [50.0, 0.0, -11.3]}
+        - {body: proximal, location_mm: [8.0, 0.0, -8.0]}
+        - {body: proximal, location_mm: [36.0, 0.0, -7.7]}
+        - {body: middle, location_mm: [9.0, 0.0, -5.5]}
+        - {body: middle, location_mm: [17.0, 0.0, -5.2]}
+        - {body: distal, location_mm: [5.0, 0.0, -3.5]}
+      wraps:
+        - {body: metacarpal, centre_mm: [68.0, 0.0, 0.0], axis: [0.05, 1.0, 0.0], radius_mm: 11.0, segment: 1, side: [0, 0, -1]}
+        - {body: proximal, centre_mm: [43.6, 0.0, 0.0], axis: [0.0, 1.0, 0.05], radius_mm: 7.5, segment: 3, side: [0, 0, -1]}
+        - {body: middle, centre_mm: [24.7, 0.0, 0.0], axis: [0.0, 1.0, -0.05], radius_mm: 5.0, segment: 5, side: [0, 0, -1]}
+    FDS:
+      max_isometric_force_N: 58.9
+      optimal_fiber_length_m: 0.084
+      tendon_slack_length_m: 0.29932
+      pennation_angle_deg: 6.0
+      source: Table 3 of Jadelis et al. 2023; volar to FDP at the MCP, inserts on the middle phalanx
+      path:
+        - {body: metacarpal, location_mm: [-266.5, 0.0, -12.3]}
+        - {body: metacarpal, location_mm: [50.0, 0.0, -12.3]}
+        - {body: proximal, location_mm: [8.0, 0.0, -9.0]}
+        - {body: proximal, location_mm: [36.0, 0.0, -8.7]}
+        - {body: middle, location_mm: [10.0, 0.0, -4.5]}
+      wraps:
+        - {body: metacarpal, centre_mm: [68.0, 0.0, 0.0], axis: [0.05, 1.0, 0.0], radius_mm: 12.0, segment: 1, side: [0, 0, -1]}
+        - {body: proximal, centre_mm: [43.6, 0.0, 0.0], axis: [0.0, 1.0, 0.05], radius_mm: 8.5, segment: 3, side: [0, 0, -1]}
+    FDIm:
+      max_isometric_force_N: 72.8
+      optimal_fiber_length_m: 0.030
+      tendon_slack_length_m: 0.02520
+      pennation_angle_deg: 15.0
+      source: Table 3 of Jadelis et al. 2023; first dorsal interosseous, head to the radial extensor hood over the proximal phalanx (its 55 mm musculotendon length ends there)
+      path:
+        - {body: metacarpal, location_mm: [26.6, 11.0, -2.0]}
+        - {body: metacarpal, location_mm: [55.0, 11.0, -3.0]}
+        - {body: proximal, location_mm: [12.0, 7.0, 2.0]}
+    FDIL:
+      max_isometric_force_N: 72.8
+      optimal_fiber_length_m: 0.033
+      tendon_slack_length_m: 0.02569
+      pennation_angle_deg: 15.0
+      source: Table 3 of Jadelis et al. 2023; first dorsal interosseous, head to the radial base of the proximal phalanx
+      path:
+        - {body: metacarpal, location_mm: [16.9, 12.0, -1.0]}
+        - {body: metacarpal, location_mm: [55.0, 12.0, -2.0]}
+        - {body: proximal, location_mm: [6.0, 8.0, -1.5]}
+    EDC:
+      max_isometric_force_N: 34.69
+      optimal_fiber_length_m: 0.070
+      tendon_slack_length_m: 0.26468
+      pennation_angle_deg: 3.0
+      source: Table 3 of Jadelis et al. 2023; dorsal midline path
+      path:
+        - {body: metacarpal, location_mm: [-190.8, 0.0, 9.0]}
+        - {body: metacarpal, location_mm: [50.0, 0.0, 8.3]}
+        - {body: proximal, location_mm: [8.0, 0.0, 8.3]}
+        - {body: proximal, location_mm: [36.0, 0.0, 3.7]}
+        - {body: middle, location_mm: [6.0, 0.0, 3.7]}
+        - {body: middle, location_mm: [19.0, 0.0, 2.7]}
+        - {body: distal, location_mm: [3.0, 0.0, 2.7]}
+      wraps:
+        - {body: metacarpal, centre_mm: [68.0, 0.0, 0.0], axis: [0.05, 1.0, 0.0], radius_mm: 8.0, segment: 1, side: [0, 0, 1]}
+        - {body: proximal, centre_mm: [43.6, 0.0, 0.0], axis: [0.0, 1.0, 0.05], radius_mm: 3.5, segment: 3, side: [0, 0, 1]}
+        - {body: middle, centre_mm: [24.7, 0.0, 0.0], axis: [0.0, 1.0, -0.05], radius_mm: 2.5, segment: 5, side: [0, 0, 1]}
+    EI:
+      max_isometric_force_N: 35.47
+      optimal_fiber_length_m: 0.059
+      tendon_slack_length_m: 0.18479
+      pennation_angle_deg: 6.0
+      source: Table 3 of Jadelis et al. 2023; joins the EDC on its ulnar side
+      path:
+        - {body: metacarpal, location_mm: [-99.6, -3.0, 9.0]}
+        - {body: metacarpal, location_mm: [50.0, -2.0, 8.3]}
+        - {body: proximal, location_mm: [8.0, -1.0, 8.3]}
+        - {body: proximal, location_mm: [36.0, 0.0, 3.7]}
+        - {body: middle, location_mm: [6.0, 0.0, 3.7]}
+        - {body: middle, location_mm: [19.0, 0.0, 2.7]}
+        - {body: distal, location_mm: [3.0, 0.0, 2.7]}
+      wraps:
+        - {body: metacarpal, centre_mm: [68.0, 0.0, 0.0], axis: [0.05, 1.0, 0.0], radius_mm: 8.0, segment: 1, side: [0, 0, 1]}
+        - {body: proximal, centre_mm: [43.6, 0.0, 0.0], axis: [0.0, 1.0, 0.05], radius_mm: 3.5, segment: 3, side: [0, 0, 1]}
+        - {body: middle, centre_mm: [24.7, 0.0, 0.0], axis: [0.0, 1.0, -0.05], radius_mm: 2.5, segment: 5, side: [0, 0, 1]}
+    FPI:
+      max_isometric_force_N: 30.94
+      optimal_fiber_length_m: 0.031
+      tendon_slack_length_m: 0.08978
+      pennation_angle_deg: 6.3
+      source: Table 3 of Jadelis et al. 2023; volar-ulnar to the MCP, ulnar lateral band
+      path:
+        - {body: metacarpal, location_mm: [23.8, -7.0, -6.0]}
+        - {body: metacarpal, location_mm: [55.0, -7.0, -6.0]}
+        - {body: proximal, location_mm: [10.0, -7.0, -5.0]}
+        - {body: proximal, location_mm: [36.0, -4.0, 3.0]}
+        - {body: middle, location_mm: [6.0, -3.0, 3.0]}
+        - {body: middle, location_mm: [19.0, -1.0, 2.5]}
+        - {body: distal, location_mm: [3.0, 0.0, 2.5]}
+      wraps:
+        - {body: proximal, centre_mm: [43.6, 0.0, 0.0], axis: [0.0, 1.0, 0.05], radius_mm: 2.8, segment: 3, side: [0, 0, 1]}
+        - {body: middle, centre_mm: [24.7, 0.0, 0.0], axis: [0.0, 1.0, -0.05], radius_mm: 2.3, segment: 5, side: [0, 0, 1]}
+    LUM:
+      max_isometric_force_N: 25.04
+      optimal_fiber_length_m: 0.068
+      tendon_slack_length_m: 0.05470
+      pennation_angle_deg: 1.2
+      source: Table 3 of Jadelis et al. 2023; volar-radial to the MCP, radial lateral band
+      path:
+        - {body: metacarpal, location_mm: [22.9, 8.0, -9.5]}
+        - {body: metacarpal, location_mm: [55.0, 8.0, -9.5]}
+        - {body: proximal, location_mm: [12.0, 7.0, -8.0]}
+        - {body: proximal, location_mm: [36.0, 4.0, 3.0]}
+        - {body: middle, location_mm: [6.0, 3.0, 3.0]}
+        - {body: middle, location_mm: [19.0, 1.0, 2.5]}
+        - {body: distal, location_mm: [3.0, 0.0, 2.5]}
+      wraps:
+        - {body: proximal, centre_mm: [43.6, 0.0, 0.0], axis: [0.0, 1.0, 0.05], radius_mm: 2.8, segment: 3, side: [0, 0, 1]}
+        - {body: middle, centre_mm: [24.7, 0.0, 0.0], axis: [0.0, 1.0, -0.05], radius_mm: 2.3, segment: 5, side: [0, 0, 1]}

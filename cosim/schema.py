@@ -1,0 +1,455 @@
+"""The config schema language: typed, unit-aware settings on frozen dataclasses.
+
+A config section is a frozen dataclass whose fields are declared with
+:func:`setting`. Each setting carries a :class:`Spec` that knows its unit,
+its allowed range and how to turn raw YAML into an SI value. The YAML key is
+the field name plus the unit suffix (``length`` in ``mm`` is written
+``length_mm``), so the unit is visible where the number is typed and the code
+only ever sees SI. Validation collects every problem with its dotted key path
+before anything runs; defaults, units, ranges and descriptions live here only,
+and :func:`reference` generates the config documentation from them.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import os
+from typing import Any, Callable, Iterator
+
+from .errors import ConfigError, ConfigProblem
+
+__all__ = [
+    "UNITS", "Spec", "Number", "Boolean", "Text", "Vector", "Nested", "Mapping", "Sequence",
+    "Tagged", "FilePath", "Table", "FrozenMap", "setting", "build", "to_raw", "reference",
+    "key_of",
+]
+
+MISSING = ConfigProblem.MISSING  # type: ignore[attr-defined]
+_REQUIRED = object()
+
+#: Factor from the unit named by a key suffix to SI.
+UNITS: dict[str, float] = {
+    "m": 1.0, "mm": 1e-3, "deg": math.pi / 180.0, "rad": 1.0, "MPa": 1e6, "kPa": 1e3, "Pa": 1.0,
+    "g": 1e-3, "kg": 1.0, "g_cm3": 1e3, "N": 1.0, "Nm": 1.0, "s": 1.0, "ms": 1e-3,
+    "N_per_mm": 1e3, "N_per_m": 1.0, "Nm_per_rad": 1.0, "Nms_per_rad": 1.0, "per_rad": 1.0,
+    "m_s2": 1.0, "percent": 1e-2,
+}
+
+
+class FrozenMap(dict):
+    """A read-only dict (picklable, JSON-able) for named collections in a frozen config."""
+
+    def _readonly(self, *args: Any, **kwargs: Any) -> None:
+        raise TypeError("config mappings are read-only; build a new config instead")
+
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = _readonly  # type: ignore[assignment]
+
+    def __hash__(self) -> int:  # type: ignore[override]
+        return hash(tuple(sorted(self.items())))
+
+    def __reduce__(self):  # keep pickling working despite the blocked mutators
+        return (FrozenMap, (dict(self),))
+
+
+class Spec:
+    """How one setting is read: type, unit, range; subclasses implement :meth:`convert`."""
+
+    unit: str | None = None
+
+    def convert(self, raw: Any, path: str, problems: list[ConfigProblem]) -> Any:
+        raise NotImplementedError
+
+    def export(self, value: Any) -> Any:
+        """SI value back to the raw (unit-suffixed) form, for resolved-config files."""
+        return value
+
+    def describe(self) -> str:
+        raise NotImplementedError
+
+    def _bad(self, problems: list[ConfigProblem], path: str, raw: Any, problem: str) -> Any:
+        problems.append(ConfigProblem(path, raw, problem, self.describe()))
+        return MISSING
+
+
+def _is_number(raw: Any) -> bool:
+    return isinstance(raw, (int, float)) and not isinstance(raw, bool)
+
+
+class Number(Spec):
+    """A finite real number with optional bounds, given in ``unit``."""
+
+    def __init__(self, unit: str | None = None, *, gt: float | None = None, ge: float | None = None,
+                 lt: float | None = None, le: float | None = None, integer: bool = False):
+        if unit is not None and unit not in UNITS:
+            raise KeyError(f"unknown unit {unit!r}")
+        self.unit, self.gt, self.ge, self.lt, self.le, self.integer = unit, gt, ge, lt, le, integer
+
+    def describe(self) -> str:
+        kind = "integer" if self.integer else "finite number"
+        bounds = []
+        if self.gt is not None:
+            bounds.append(f"> {self.gt:g}")
+        if self.ge is not None:
+            bounds.append(f">= {self.ge:g}")
+        if self.lt is not None:
+            bounds.append(f"< {self.lt:g}")
+        if self.le is not None:
+            bounds.append(f"<= {self.le:g}")
+        unit = f" [{self.unit}]" if self.unit else ""
+        return f"{kind}{' ' + ' and '.join(bounds) if bounds else ''}{unit}"
+
+    def check(self, raw: Any, path: str, problems: list[ConfigProblem]) -> bool:
+        if not _is_number(raw) or (self.integer and not float(raw).is_integer()):
+            self._bad(problems, path, raw, f"expected {'an integer' if self.integer else 'a number'}")
+            return False
+        x = float(raw)
+        if not math.isfinite(x):
+            self._bad(problems, path, raw, "must be finite")
+            return False
+        for bound, ok, word in ((self.gt, lambda b: x > b, "greater than"),
+                                (self.ge, lambda b: x >= b, "at least"),
+                                (self.lt, lambda b: x < b, "less than"),
+                                (self.le, lambda b: x <= b, "at most")):
+            if bound is not None and not ok(bound):
+                self._bad(problems, path, raw, f"must be {word} {bound:g}")
+                return False
+        return True
+
+    def convert(self, raw: Any, path: str, problems: list[ConfigProblem]) -> Any:
+        if not self.check(raw, path, problems):
+            return MISSING
+        if self.integer:
+            return int(raw)
+        return float(raw) * UNITS[self.unit] if self.unit else float(raw)
+
+    def export(self, value: Any) -> Any:
+        if self.integer:
+            return value
+        return value / UNITS[self.unit] if self.unit else value
+
+
+class Boolean(Spec):
+    def describe(self) -> str:
+        return "true or false"
+
+    def convert(self, raw: Any, path: str, problems: list[ConfigProblem]) -> Any:
+        if not isinstance(raw, bool):
+            return self._bad(problems, path, raw, "expected true or false")
+        return raw
+
+
+class Text(Spec):
+    """A string, optionally one of a fixed set of choices (with a did-you-mean hint)."""
+
+    def __init__(self, choices: tuple[str, ...] | None = None):
+        self.choices = choices
+
+    def describe(self) -> str:
+        return " | ".join(self.choices) if self.choices else "text"
+
+    def convert(self, raw: Any, path: str, problems: list[ConfigProblem]) -> Any:
+        if not isinstance(raw, str):
+            return self._bad(problems, path, raw, "expected text")
+        if self.choices and raw not in self.choices:
+            return self._bad(problems, path, raw, "unknown choice" + _suggest(raw, self.choices))
+        return raw
+
+
+class Vector(Spec):
+    """A fixed-length list of numbers (a point, an axis); axes may be normalised at load."""
+
+    def __init__(self, n: int = 3, unit: str | None = None, *, nonzero: bool = False,
+                 normalise: bool = False):
+        self.n, self.unit, self.nonzero, self.normalise = n, unit, nonzero, normalise
+        self._item = Number(unit)
+
+    def describe(self) -> str:
+        unit = f" [{self.unit}]" if self.unit else ""
+        extra = ", not all zero (normalised at load)" if self.normalise else ""
+        return f"list of {self.n} finite numbers{unit}{extra}"
+
+    def convert(self, raw: Any, path: str, problems: list[ConfigProblem]) -> Any:
+        if not isinstance(raw, (list, tuple)) or len(raw) != self.n:
+            return self._bad(problems, path, raw, f"expected a list of {self.n} numbers")
+        if not all(_is_number(r) and math.isfinite(float(r)) for r in raw):
+            return self._bad(problems, path, raw, "every entry must be a finite number")
+        values = tuple(self._item.convert(r, path, problems) for r in raw)
+        norm = math.sqrt(sum(v * v for v in values))
+        if (self.nonzero or self.normalise) and norm < 1e-12:
+            return self._bad(problems, path, raw, "must not be the zero vector")
+        if self.normalise:
+            values = tuple(v / norm for v in values)
+        return values
+
+    def export(self, value: Any) -> Any:
+        return [self._item.export(v) for v in value]
+
+
+class FilePath(Spec):
+    """A file that must exist; relative paths are taken from the config file's folder."""
+
+    def describe(self) -> str:
+        return "path of an existing file (relative to the config file)"
+
+    def convert(self, raw: Any, path: str, problems: list[ConfigProblem]) -> Any:
+        if not isinstance(raw, str):
+            return self._bad(problems, path, raw, "expected a file path")
+        base = _CONTEXT.get("base_dir", ".")
+        full = raw if os.path.isabs(raw) else os.path.normpath(os.path.join(base, raw))
+        if not os.path.isfile(full):
+            return self._bad(problems, path, raw, "file not found")
+        return full
+
+
+class Table(Spec):
+    """Rows of numbers, e.g. a time series ``[[t_s, value], ...]`` with rising first column."""
+
+    def __init__(self, columns: tuple[str, ...], *, rising_first: bool = True,
+                 ranges: dict[str, tuple[float | None, float | None]] | None = None):
+        self.columns, self.rising_first, self.ranges = columns, rising_first, ranges or {}
+
+    def describe(self) -> str:
+        return f"list of rows [{', '.join(self.columns)}]"
+
+    def convert(self, raw: Any, path: str, problems: list[ConfigProblem]) -> Any:
+        ncol = len(self.columns)
+        if not isinstance(raw, (list, tuple)) or not raw:
+            return self._bad(problems, path, raw, "expected a non-empty list of rows")
+        rows = []
+        for i, row in enumerate(raw):
+            if (not isinstance(row, (list, tuple)) or len(row) != ncol
+                    or not all(_is_number(x) and math.isfinite(float(x)) for x in row)):
+                return self._bad(problems, f"{path}[{i}]", row, f"expected {ncol} finite numbers")
+            for name, x in zip(self.columns, row):
+                lo, hi = self.ranges.get(name, (None, None))
+                if (lo is not None and x < lo) or (hi is not None and x > hi):
+                    return self._bad(problems, f"{path}[{i}]", row,
+                                     f"{name} must lie in [{lo}, {hi}]")
+            rows.append(tuple(float(x) for x in row))
+        if self.rising_first and any(b[0] <= a[0] for a, b in zip(rows, rows[1:])):
+            return self._bad(problems, path, raw, f"{self.columns[0]} must be strictly increasing")
+        return tuple(rows)
+
+    def export(self, value: Any) -> Any:
+        return [list(r) for r in value]
+
+
+class Nested(Spec):
+    """A sub-section given by another config dataclass."""
+
+    def __init__(self, cls: type):
+        self.cls = cls
+
+    def describe(self) -> str:
+        return f"section {self.cls.__name__}"
+
+    def convert(self, raw: Any, path: str, problems: list[ConfigProblem]) -> Any:
+        return build(self.cls, raw, path, problems)
+
+    def export(self, value: Any) -> Any:
+        return to_raw(value)
+
+
+class Mapping(Spec):
+    """Named entries (for example muscles by name), each validated by ``item``."""
+
+    def __init__(self, item: Spec, *, keys: tuple[str, ...] | None = None, min_len: int = 0):
+        self.item, self.keys, self.min_len = item, keys, min_len
+        # a mapping of plain numbers carries their unit in its own key (posture_deg: {pip: 45})
+        self.unit = item.unit if isinstance(item, Number) else None
+
+    def describe(self) -> str:
+        names = f" with names from {', '.join(self.keys)}" if self.keys else ""
+        return f"mapping of name -> {self.item.describe()}{names}"
+
+    def convert(self, raw: Any, path: str, problems: list[ConfigProblem]) -> Any:
+        if raw is None:
+            raw = {}
+        if not isinstance(raw, dict):
+            return self._bad(problems, path, raw, "expected a mapping")
+        if len(raw) < self.min_len:
+            return self._bad(problems, path, raw, f"needs at least {self.min_len} entries")
+        out = {}
+        for name, value in raw.items():
+            sub = f"{path}.{name}" if path else str(name)
+            if self.keys and name not in self.keys:
+                problems.append(ConfigProblem(sub, name, "unknown name" + _suggest(str(name), self.keys),
+                                              ", ".join(self.keys)))
+                continue
+            out[str(name)] = self.item.convert(value, sub, problems)
+        return FrozenMap(out)
+
+    def export(self, value: Any) -> Any:
+        return {k: self.item.export(v) for k, v in value.items()}
+
+
+class Sequence(Spec):
+    """A list of entries, each validated by ``item``; item paths read ``key[3]``."""
+
+    def __init__(self, item: Spec, *, min_len: int = 0):
+        self.item, self.min_len = item, min_len
+
+    def describe(self) -> str:
+        return f"list of {self.item.describe()}" + (f" (at least {self.min_len})" if self.min_len else "")
+
+    def convert(self, raw: Any, path: str, problems: list[ConfigProblem]) -> Any:
+        if raw is None:
+            raw = []
+        if not isinstance(raw, list):
+            return self._bad(problems, path, raw, "expected a list")
+        if len(raw) < self.min_len:
+            return self._bad(problems, path, raw, f"needs at least {self.min_len} entries")
+        return tuple(self.item.convert(v, f"{path}[{i}]", problems) for i, v in enumerate(raw))
+
+    def export(self, value: Any) -> Any:
+        return [self.item.export(v) for v in value]
+
+
+class Tagged(Spec):
+    """A section whose ``type`` key picks the dataclass that validates the rest."""
+
+    def __init__(self, registry: dict[str, type]):
+        self.registry = registry
+
+    def describe(self) -> str:
+        return "section with type: " + " | ".join(self.registry)
+
+    def convert(self, raw: Any, path: str, problems: list[ConfigProblem]) -> Any:
+        if not isinstance(raw, dict):
+            return self._bad(problems, path, raw, "expected a section")
+        kind = raw.get("type", MISSING)
+        tpath = f"{path}.type" if path else "type"
+        if kind not in self.registry:
+            problems.append(ConfigProblem(tpath, kind, "unknown or missing type"
+                                          + (_suggest(kind, self.registry) if isinstance(kind, str) else ""),
+                                          " | ".join(self.registry)))
+            return MISSING
+        rest = {k: v for k, v in raw.items() if k != "type"}
+        return build(self.registry[kind], rest, path, problems)
+
+    def export(self, value: Any) -> Any:
+        kind = next(k for k, c in self.registry.items() if isinstance(value, c))
+        return {"type": kind, **to_raw(value)}
+
+
+def setting(spec: Spec, default: Any = _REQUIRED, doc: str = "", *,
+            factory: Callable[[], Any] | None = None, optional: bool = False) -> Any:
+    """Declare a config field: its spec, default (SI) and one-line description.
+
+    ``optional=True`` lets the key be ``null`` (meaning "derive it", see the field doc).
+    """
+    meta = {"spec": spec, "doc": doc, "optional": optional}
+    if factory is not None:
+        return dataclasses.field(default_factory=factory, metadata=meta)
+    if default is _REQUIRED:
+        return dataclasses.field(metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def key_of(f: dataclasses.Field) -> str:
+    """The YAML key of a field: its name plus the unit suffix of its spec."""
+    spec: Spec = f.metadata["spec"]
+    unit = getattr(spec, "unit", None)
+    return f"{f.name}_{unit}" if unit else f.name
+
+
+def _suggest(word: str, choices: Any) -> str:
+    close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+_CONTEXT: dict[str, Any] = {}
+
+
+def _fields(cls: type) -> Iterator[dataclasses.Field]:
+    return (f for f in dataclasses.fields(cls) if "spec" in f.metadata)
+
+
+def build(cls: type, raw: Any, path: str, problems: list[ConfigProblem]) -> Any:
+    """Validate ``raw`` against section ``cls``; append problems, return an instance or MISSING."""
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        problems.append(ConfigProblem(path, raw, "expected a section (a mapping of keys)",
+                                      f"section {cls.__name__}"))
+        return MISSING
+    fields = list(_fields(cls))
+    keys = {key_of(f): f for f in fields}
+    renamed = getattr(cls, "_renamed", {})
+    n_before = len(problems)
+    for key in raw:
+        if key not in keys:
+            sub = f"{path}.{key}" if path else str(key)
+            hint = (f"; renamed to {renamed[key]!r}" if key in renamed else _suggest(key, keys))
+            problems.append(ConfigProblem(sub, MISSING, "unknown key" + hint, ", ".join(keys)))
+    values = {}
+    for key, f in keys.items():
+        sub = f"{path}.{key}" if path else key
+        if key in raw:
+            if raw[key] is None and f.metadata["optional"]:
+                values[f.name] = None
+                continue
+            value = f.metadata["spec"].convert(raw[key], sub, problems)
+        elif f.default is not dataclasses.MISSING:
+            value = f.default
+        elif f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
+            value = f.default_factory()  # type: ignore[misc]
+        else:
+            problems.append(ConfigProblem(sub, MISSING, "required key is missing",
+                                          f.metadata["spec"].describe()))
+            value = MISSING
+        values[f.name] = value
+    if len(problems) > n_before or any(v is MISSING for v in values.values()):
+        return MISSING
+    obj = cls(**values)
+    check = getattr(obj, "_check", None)
+    if check is not None:
+        for sub, value, problem, allowed in check():
+            problems.append(ConfigProblem(f"{path}.{sub}" if path else sub, value, problem, allowed))
+    return obj
+
+
+def to_raw(obj: Any) -> dict[str, Any]:
+    """A validated section back to its raw YAML form (unit-suffixed keys, original units)."""
+    out: dict[str, Any] = {}
+    for f in _fields(type(obj)):
+        value = getattr(obj, f.name)
+        out[key_of(f)] = None if value is None else f.metadata["spec"].export(value)
+    return out
+
+
+def reference(cls: type, prefix: str = "", seen: set | None = None) -> list[str]:
+    """Markdown lines documenting every key below section ``cls`` (``cosim config-reference``)."""
+    seen = set() if seen is None else seen
+    lines = []
+    for f in _fields(cls):
+        spec: Spec = f.metadata["spec"]
+        key = f"{prefix}{key_of(f)}"
+        default = ""
+        if f.default is not dataclasses.MISSING and not isinstance(spec, (Nested, Tagged)):
+            shown = spec.export(f.default) if f.default is not None else None
+            default = f" Default: `{shown}`."
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:  # type: ignore[misc]
+            default = " Required."
+        lines.append(f"- `{key}` ({spec.describe()}): {f.metadata['doc']}{default}")
+        inner = spec
+        while isinstance(inner, (Mapping, Sequence)):
+            inner, key = inner.item, key + (".NAME" if isinstance(inner, Mapping) else "[i]")
+        if isinstance(inner, Nested):
+            lines += reference(inner.cls, key + ".", seen)
+        elif isinstance(inner, Tagged):
+            for kind, sub in inner.registry.items():
+                lines.append(f"  - with `{key}.type: {kind}`:")
+                lines += ["  " + line for line in reference(sub, key + ".", seen)]
+    return lines
+
+
+def set_base_dir(path: str) -> None:
+    """Folder against which relative file paths in the config being built are resolved."""
+    _CONTEXT["base_dir"] = path
+
+
+def raise_if(problems: list[ConfigProblem]) -> None:
+    if problems:
+        raise ConfigError(problems)

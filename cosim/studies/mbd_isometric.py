@@ -1,0 +1,85 @@
+"""Study ``mbd_isometric``: muscles alone in a held posture -> fingertip forces (seed 001, 2.5)."""
+from __future__ import annotations
+
+import logging
+import os
+
+import numpy as np
+
+from mbd.isometric import IsometricResult, sagittal, simulate_isometric
+from mbd.model import FingerModel, build_finger, new_data, q_from_posture
+from ..results import write_csv
+from ..study_config import IsometricStudy
+
+__all__ = ["run", "case_summary"]
+
+log = logging.getLogger(__name__)
+
+
+def case_summary(model: FingerModel, res: IsometricResult, posture: dict) -> dict:
+    """The public per-case record of summary.json (degrees, N, N m, m)."""
+    joints = model.joint_names
+    names = model.muscles.names
+    acting = [n for n, a in zip(names, res.acting) if a]
+    mag, direction = sagittal(res.fingertip_force_distal)
+    return {
+        "name": res.name,
+        "posture_deg": {j: round(float(np.degrees(posture.get(j, 0.0))), 9) for j in joints},
+        "muscle_forces_N": {n: float(res.force[-1, names.index(n)]) for n in acting},
+        "activations": {n: float(res.activation[-1, names.index(n)]) for n in acting},
+        "moment_arms_m": {n: {j: float(res.moment_arms[i, k]) for k, j in enumerate(joints)}
+                          for i, n in enumerate(names)},
+        "musculotendon_lengths_m": {n: float(res.mt_length[i]) for i, n in enumerate(names)},
+        "joint_moments_Nm": {j: float(res.muscle_torques[k]) for k, j in enumerate(joints)},
+        "passive_joint_moments_Nm": {j: float(res.passive_torques[k]) for k, j in enumerate(joints)},
+        "gravity_joint_moments_Nm": {j: float(res.gravity_torques[k]) for k, j in enumerate(joints)},
+        "fingertip_force_N": {"world": res.fingertip_force_world.tolist(),
+                              "distal": res.fingertip_force_distal.tolist()},
+        "fingertip_sagittal": {"magnitude_N": mag, "direction_deg": direction},
+        "baseline_fingertip_force_N": {"world": res.baseline_force_world.tolist()},
+        "steady": res.steady,
+    }
+
+
+def run(cfg, out_dir: str, progress=None) -> dict:
+    study: IsometricStudy = cfg.study
+    model = build_finger(cfg.anatomy, cfg.mbd)
+    data = new_data(model)
+    cases = []
+    results = []
+    for i, case in enumerate(study.cases):
+        q = q_from_posture(model, case.posture)
+        tau_ext = np.array([case.external_torques.get(j, 0.0) for j in model.joint_names])
+        res = simulate_isometric(model, data, q, case.muscles, duration=study.duration,
+                                 external_torques=tau_ext, replace_muscles=case.replace_muscles,
+                                 subtract_baseline=study.subtract_baseline,
+                                 steady_tolerance=study.steady_tolerance, name=case.name)
+        results.append(res)
+        cases.append(case_summary(model, res, case.posture))
+        _write_series(os.path.join(out_dir, f"timeseries_{case.name}.csv"), model, res)
+        if progress:
+            progress(i + 1, len(study.cases), case.name)
+    _write_table(os.path.join(out_dir, "fingertip_forces.csv"), cases)
+    from .plots import plot_sagittal_forces
+    plot_sagittal_forces(os.path.join(out_dir, "fingertip_forces.png"),
+                         {c["name"]: c["fingertip_force_N"]["distal"] for c in cases},
+                         title="MBD fingertip forces, distal phalanx sagittal plane")
+    return {"study": "mbd_isometric", "cases": cases,
+            "all_steady": all(c["steady"] for c in cases)}
+
+
+def _write_series(path: str, model: FingerModel, res: IsometricResult) -> None:
+    names = [n for n, a in zip(model.muscles.names, res.acting) if a]
+    idx = [model.muscles.index(n) for n in names]
+    header = ["t_s"] + [f"activation_{n}" for n in names] + [f"force_{n}_N" for n in names]
+    rows = (np.concatenate([[t], res.activation[k, idx], res.force[k, idx]])
+            for k, t in enumerate(res.t))
+    write_csv(path, header, rows)
+
+
+def _write_table(path: str, cases: list[dict]) -> None:
+    header = ["case", "Fx_distal_N", "Fy_distal_N", "Fz_distal_N", "sagittal_magnitude_N",
+              "sagittal_direction_deg", "Fx_world_N", "Fy_world_N", "Fz_world_N"]
+    rows = ([c["name"], *c["fingertip_force_N"]["distal"], c["fingertip_sagittal"]["magnitude_N"],
+             c["fingertip_sagittal"]["direction_deg"], *c["fingertip_force_N"]["world"]] for c in cases)
+    write_csv(path, header, rows)

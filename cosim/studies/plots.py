@@ -1,0 +1,46 @@
+"""Plots shared by the studies (matplotlib, imported only when a plot is made)."""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["plot_sagittal_forces"]
+
+
+def plot_sagittal_forces(path: str, forces_distal: dict, *, title: str = "",
+                         reference: dict | None = None) -> None:
+    """Fingertip force vectors in the distal phalanx's sagittal plane (x distal, z dorsal).
+
+    ``forces_distal``: label -> 3-vector in the distal frame [N]; ``reference``:
+    label -> (magnitude, direction_deg) drawn dashed (e.g. published values).
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    extent = 0.1
+    for k, (label, f) in enumerate(forces_distal.items()):
+        fx, fz = f[0], f[2]
+        c = colours[k % len(colours)]
+        ax.annotate("", xy=(fx, fz), xytext=(0, 0), arrowprops=dict(arrowstyle="->", color=c, lw=2))
+        ax.plot([], [], color=c, lw=2, label=f"{label}: {np.hypot(fx, fz):.2f} N")
+        extent = max(extent, abs(fx), abs(fz))
+        if reference and label in reference:
+            mag, ang = reference[label]
+            rx, rz = mag * np.cos(np.radians(ang)), mag * np.sin(np.radians(ang))
+            ax.plot([0, rx], [0, rz], "--", color=c, lw=1)
+            extent = max(extent, abs(rx), abs(rz))
+    lim = 1.2 * extent
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.axhline(0, color="0.8", lw=0.8)
+    ax.axvline(0, color="0.8", lw=0.8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("distal  <-  F_x [N]  ->  (+ distal)")
+    ax.set_ylabel("F_z [N] (+ dorsal)")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,88 @@
+"""Config sections of the studies (``study.type`` picks one)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterator
+
+from .anatomy import JOINTS
+from .schema import Boolean, Mapping, Nested, Number, Sequence, Table, Text, setting
+
+__all__ = ["MuscleDrive", "IsometricCase", "IsometricStudy", "ForwardStudy", "STUDY_TYPES"]
+
+_JOINT_NAMES = tuple(j for j, _, _ in JOINTS)
+
+
+@dataclass(frozen=True, kw_only=True)
+class MuscleDrive:
+    """How one muscle is driven; give exactly one of the three ways.
+
+    ``target_force_fraction`` picks the constant excitation whose steady state
+    gives that fraction of F0 in the case's posture (as in the reference study,
+    "10 % of the maximum isometric force"). ``force_table`` prescribes the
+    tendon force itself (no muscle dynamics).
+    """
+
+    target_force_fraction: float | None = setting(Number(gt=0, le=1), None, optional=True,
+                                                  doc="steady tendon force as a fraction of F0")
+    excitation: float | None = setting(Number(ge=0, le=1), None, optional=True,
+                                       doc="constant excitation")
+    excitation_table: tuple | None = setting(Table(("t_s", "excitation"), ranges={"excitation": (0, 1)}),
+                                             None, optional=True,
+                                             doc="excitation time series, linear in between, "
+                                             "held after the last row")
+    force_table: tuple | None = setting(Table(("t_s", "force_N"), ranges={"force_N": (0, None)}),
+                                        None, optional=True,
+                                        doc="prescribed tendon force time series (replaces the "
+                                        "muscle's dynamics)")
+
+    def _check(self) -> Iterator[tuple]:
+        given = [k for k in ("target_force_fraction", "excitation", "excitation_table", "force_table")
+                 if getattr(self, k) is not None]
+        if len(given) != 1:
+            yield ("", given, "give exactly one way of driving the muscle",
+                   "target_force_fraction | excitation | excitation_table | force_table")
+
+
+@dataclass(frozen=True, kw_only=True)
+class IsometricCase:
+    """One constrained-posture case: drives, optional external torques replacing muscles."""
+
+    name: str = setting(Text(), doc="case name (used in outputs)")
+    posture: object = setting(Mapping(Number("deg"), keys=_JOINT_NAMES), doc="joint angles; "
+                              "missing joints are at 0")
+    muscles: object = setting(Mapping(Nested(MuscleDrive)), factory=dict,
+                              doc="drives by muscle name; other muscles get zero excitation")
+    external_torques: object = setting(Mapping(Number("Nm"), keys=_JOINT_NAMES), factory=dict,
+                                       doc="external joint torques added to the finger (flexion "
+                                       "positive), e.g. from the FE model")
+    replace_muscles: tuple = setting(Sequence(Text()), (), doc="muscles taken out of the model; "
+                                     "the external torques stand in for them")
+
+
+@dataclass(frozen=True, kw_only=True)
+class IsometricStudy:
+    """Fingertip held by a point constraint; excitations -> activations -> forces -> fingertip force."""
+
+    cases: tuple = setting(Sequence(Nested(IsometricCase), min_len=1), doc="cases to run")
+    duration: float = setting(Number("s", gt=0), 0.5, doc="simulated time per case; the "
+                              "fingertip force is read at the end")
+    subtract_baseline: bool = setting(Boolean(), True, doc="subtract the fingertip force of the "
+                                      "same posture with every excitation zero (load cell zeroed "
+                                      "before loading, as in the cadaver protocol)")
+    steady_tolerance: float = setting(Number(gt=0), 0.005, doc="largest relative change of the "
+                                      "muscle forces over the last 10 % of the duration that still "
+                                      "counts as steady")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ForwardStudy:
+    """Free forward dynamics from an initial posture under excitations or tendon forces."""
+
+    initial_posture: object = setting(Mapping(Number("deg"), keys=_JOINT_NAMES),
+                                      doc="initial joint angles (at rest)")
+    muscles: object = setting(Mapping(Nested(MuscleDrive)), factory=dict, doc="drives by muscle name")
+    duration: float = setting(Number("s", gt=0), doc="simulated time")
+    name: str = setting(Text(), "forward", doc="run name")
+
+
+STUDY_TYPES: dict[str, type] = {"mbd_isometric": IsometricStudy, "mbd_forward": ForwardStudy}

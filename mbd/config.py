@@ -1,0 +1,132 @@
+"""Config sections of the multibody finger: muscles, paths, passive joints, integrator.
+
+Defaults follow OpenSim 4.6's ``Millard2012EquilibriumMuscle`` where the
+muscle model is concerned, so an exported model behaves the same in OpenSim.
+Muscle parameters and paths have no defaults: they are model data and live
+in ``configs/finger.yaml`` with their sources.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterator
+
+from cosim.schema import (Boolean, Mapping, Nested, Number, Sequence, Text, Vector, setting)
+
+__all__ = ["PathPoint", "WrapCylinder", "MuscleConfig", "MuscleModelConfig", "PassiveJointConfig",
+           "PassiveConfig", "IntegratorConfig", "MbdConfig", "BODIES"]
+
+#: Bodies a path point, a wrap or a load can be fixed to.
+BODIES = ("metacarpal", "proximal", "middle", "distal")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PathPoint:
+    """A path point fixed in a body frame (OpenSim ``PathPoint`` semantics)."""
+
+    body: str = setting(Text(BODIES), doc="body the point is fixed to")
+    location: tuple = setting(Vector(3, "mm"), doc="point in the body frame")
+
+
+@dataclass(frozen=True, kw_only=True)
+class WrapCylinder:
+    """An infinite cylinder fixed in a body; the path segment after point ``segment`` wraps on it.
+
+    The path wraps only when the straight segment would cut through the cylinder,
+    and then goes round the side that ``side`` points to (as OpenSim's quadrant).
+    """
+
+    body: str = setting(Text(BODIES), doc="body the cylinder is fixed to")
+    centre: tuple = setting(Vector(3, "mm"), doc="a point on the cylinder axis, in the body frame")
+    axis: tuple = setting(Vector(3, normalise=True), doc="cylinder axis in the body frame")
+    radius: float = setting(Number("mm", gt=0), doc="cylinder radius")
+    segment: int = setting(Number(integer=True, ge=0), doc="index of the path point that starts "
+                           "the wrapped segment (0 = first segment)")
+    side: tuple = setting(Vector(3, nonzero=True), doc="direction (body frame) of the side the path "
+                          "passes on, e.g. [0, 0, 1] for dorsal")
+
+
+@dataclass(frozen=True, kw_only=True)
+class MuscleConfig:
+    """One musculotendon unit: Hill parameters (Table 3 of the reference study) and its path."""
+
+    max_isometric_force: float = setting(Number("N", gt=0), doc="maximum isometric force F0")
+    optimal_fiber_length: float = setting(Number("m", gt=0), doc="optimal fibre length")
+    tendon_slack_length: float = setting(Number("m", gt=0), doc="tendon slack length")
+    pennation_angle: float = setting(Number("deg", ge=0, lt=90), doc="pennation angle at "
+                                     "optimal fibre length")
+    path: tuple = setting(Sequence(Nested(PathPoint), min_len=2), doc="path points, origin first")
+    wraps: tuple = setting(Sequence(Nested(WrapCylinder)), (), doc="wrapping cylinders")
+    tendon: str | None = setting(Text(("compliant", "rigid")), None, optional=True,
+                                 doc="tendon model; null uses mbd.muscle_model.tendon")
+    source: str = setting(Text(), "", doc="where the parameters and the path come from")
+
+    def _check(self) -> Iterator[tuple]:
+        for i, wrap in enumerate(self.wraps):
+            if wrap.segment > len(self.path) - 2:
+                yield (f"wraps[{i}].segment", wrap.segment, "no such path segment",
+                       f"0..{len(self.path) - 2}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class MuscleModelConfig:
+    """Settings shared by all muscles (defaults: OpenSim 4.6 Millard2012EquilibriumMuscle)."""
+
+    activation_time_constant: float = setting(Number("s", gt=0), 0.010, doc="activation time constant")
+    deactivation_time_constant: float = setting(Number("s", gt=0), 0.040, doc="deactivation time constant")
+    minimum_activation: float = setting(Number(ge=0, lt=1), 0.01, doc="lower bound of activation")
+    max_contraction_velocity: float = setting(Number(gt=0), 10.0, doc="in optimal fibre lengths per second")
+    fiber_damping: float = setting(Number(ge=0), 0.1, doc="normalised fibre damping of the "
+                                   "damped-equilibrium model (Millard et al. 2013)")
+    tendon: str = setting(Text(("compliant", "rigid")), "compliant", doc="default tendon model")
+    tendon_strain_at_one_norm_force: float = setting(Number(gt=0, lt=1), 0.049,
+                                                     doc="tendon strain at F0")
+    passive_fiber_strain_at_one_norm_force: float = setting(Number(gt=0), 0.7,
+                                                            doc="passive fibre strain at F0")
+    max_eccentric_force_multiplier: float = setting(Number(gt=1), 1.4,
+                                                    doc="force-velocity eccentric plateau")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PassiveJointConfig:
+    """Double-exponential elastic moment plus linear damping about one joint.
+
+    tau = -(k/2) [ (exp(b_f d) - 1)/b_f - (exp(-b_e d) - 1)/b_e ] - c * qdot, with d = q - q0:
+    stiffness k at the neutral angle q0, stiffening towards flexion (b_f) and extension (b_e).
+    """
+
+    stiffness: float = setting(Number("Nm_per_rad", ge=0), doc="mid-range stiffness k")
+    neutral: float = setting(Number("deg"), 0.0, doc="angle of zero elastic moment q0")
+    flexion_exponent: float = setting(Number("per_rad", gt=0), 2.9, doc="b_f: stiffening rate in flexion")
+    extension_exponent: float = setting(Number("per_rad", gt=0), 2.9, doc="b_e: stiffening rate in extension")
+    damping: float = setting(Number("Nms_per_rad", ge=0), 0.0024, doc="viscous damping c")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PassiveConfig:
+    enabled: bool = setting(Boolean(), True, doc="apply passive joint moments")
+    joints: object = setting(Mapping(Nested(PassiveJointConfig),
+                                     keys=("mcp", "mcp_abduction", "pip", "dip")),
+                             factory=dict, doc="per-joint passive properties")
+
+
+@dataclass(frozen=True, kw_only=True)
+class IntegratorConfig:
+    method: str = setting(Text(("Radau", "BDF", "LSODA")), "LSODA", doc="scipy solve_ivp method "
+                          "(stiff); all three handle the fibre and finger stiffness")
+    rtol: float = setting(Number(gt=0, lt=1), 1e-6, doc="relative tolerance")
+    atol: float = setting(Number(gt=0), 1e-8, doc="absolute tolerance")
+    max_step: float = setting(Number("s", gt=0), 0.01, doc="largest step")
+    output_interval: float = setting(Number("s", gt=0), 0.001, doc="sampling of the CSV time series")
+
+
+@dataclass(frozen=True, kw_only=True)
+class MbdConfig:
+    gravity: tuple = setting(Vector(3, "m_s2"), (0.0, 0.0, -9.81), doc="gravity in the world "
+                             "(metacarpal) frame; palm down by default")
+    muscle_model: MuscleModelConfig = setting(Nested(MuscleModelConfig), factory=MuscleModelConfig,
+                                              doc="settings shared by all muscles")
+    muscles: object = setting(Mapping(Nested(MuscleConfig), min_len=1), doc="musculotendon units by name")
+    passive: PassiveConfig = setting(Nested(PassiveConfig), factory=PassiveConfig,
+                                     doc="passive joint moments")
+    integrator: IntegratorConfig = setting(Nested(IntegratorConfig), factory=IntegratorConfig,
+                                           doc="time integration")

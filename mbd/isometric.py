@@ -1,0 +1,164 @@
+"""Isometric simulation: fingertip held by a point constraint in a fixed posture.
+
+Excitations drive first-order activation and the compliant-tendon contraction
+dynamics (integrated with a stiff scipy method); the muscle forces give joint
+torques ``tau = R^T f`` (R: moment arms, flexion positive). With the finger
+static, the force the fingertip exerts on the environment solves
+``J^T F = tau_muscles + tau_external + tau_passive - g(q)`` (Pinocchio's
+``rnea`` with an external force gives the same, see the tests). External joint
+torques can stand in for chosen muscles (simulation (b), used by the cosimulation).
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+from scipy.integrate import solve_ivp
+
+from .drives import Drives, resolve_drives
+from .model import (FingerData, FingerModel, fingertip_jacobian, forward_kinematics, moment_arms,
+                    mt_lengths, passive_joint_torques)
+from .muscle import (activation_derivative, equilibrium_fiber_length, fiber_velocity, muscle_force)
+
+__all__ = ["IsometricResult", "simulate_isometric", "static_fingertip_force", "sagittal",
+           "muscle_dynamics"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class IsometricResult:
+    """Time series and end state of one isometric case (SI units)."""
+
+    name: str
+    q: np.ndarray
+    t: np.ndarray
+    activation: np.ndarray          # (T, n)
+    force: np.ndarray               # (T, n) tendon forces
+    mt_length: np.ndarray           # (n,)
+    moment_arms: np.ndarray         # (n, nq)
+    muscle_torques: np.ndarray      # (nq,) R^T f at the end (+ external torques)
+    passive_torques: np.ndarray     # (nq,)
+    gravity_torques: np.ndarray     # (nq,) g(q)
+    fingertip_force_world: np.ndarray
+    fingertip_force_distal: np.ndarray
+    baseline_force_world: np.ndarray
+    steady: bool
+    target_activation: np.ndarray
+    acting: np.ndarray
+    info: dict = field(default_factory=dict)
+
+
+def static_fingertip_force(model: FingerModel, data: FingerData, q: np.ndarray,
+                           tau: np.ndarray) -> np.ndarray:
+    """World force [N] the fingertip exerts on a fixed support when joint torques ``tau`` act.
+
+    Static balance ``tau = g(q) + J^T F`` (J: fingertip linear Jacobian, world
+    aligned); solved in the least-squares sense, which is exact when J has full rank.
+    """
+    forward_kinematics(model, data, q)
+    g = pin.computeGeneralizedGravity(model.pin_model, data.pin_data, q)
+    J = fingertip_jacobian(model, data, q)
+    F, *_ = np.linalg.lstsq(J.T, tau - g, rcond=None)
+    return F
+
+
+def sagittal(force_distal: np.ndarray) -> tuple[float, float]:
+    """Magnitude [N] and direction [deg] in the distal phalanx's sagittal (x-z) plane.
+
+    Direction is atan2(F_z, F_x): 0 deg distal, 90 deg dorsal, 180 deg proximal, -90 deg volar.
+    """
+    fx, fz = float(force_distal[0]), float(force_distal[2])
+    return float(np.hypot(fx, fz)), float(np.degrees(np.arctan2(fz, fx)))
+
+
+def muscle_dynamics(model: FingerModel, drives: Drives, t: float, a: np.ndarray, lm: np.ndarray,
+                    lmt: np.ndarray, vmt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(da/dt, dl_M/dt, tendon force) of all muscles; prescribed and idle muscles are masked."""
+    ms = model.muscles
+    dadt = activation_derivative(ms, drives.excitation(t), a)
+    compliant = ~ms.rigid_tendon
+    dlm = np.zeros_like(lm)
+    if np.any(compliant):
+        v = fiber_velocity(ms, a, lm, lmt)
+        dlm = np.where(compliant, v * ms.max_contraction_velocity * ms.optimal_fiber_length, 0.0)
+    force = muscle_force(ms, a, lm, lmt, vmt)
+    force = np.where(drives.prescribed, drives.force(t), force)
+    return dadt, dlm, np.where(drives.acting, force, 0.0)
+
+
+def _integrate_fixed(model: FingerModel, drives: Drives, lmt: np.ndarray, duration: float):
+    ms = model.muscles
+    n = ms.n
+    icfg = model.config.integrator
+    a0 = np.full(n, ms.minimum_activation)
+    lm0 = equilibrium_fiber_length(ms, a0, lmt)
+    zero = np.zeros(n)
+
+    def rhs(t, y):
+        dadt, dlm, _ = muscle_dynamics(model, drives, t, y[:n], y[n:], lmt, zero)
+        return np.concatenate([dadt, dlm])
+
+    t_eval = np.arange(0.0, duration + 0.5 * icfg.output_interval, icfg.output_interval)
+    t_eval = t_eval[t_eval <= duration]
+    sol = solve_ivp(rhs, (0.0, duration), np.concatenate([a0, lm0]), method=icfg.method,
+                    rtol=icfg.rtol, atol=icfg.atol, max_step=icfg.max_step, t_eval=t_eval)
+    if not sol.success:
+        raise RuntimeError(f"muscle integration failed: {sol.message}")
+    act, lm = sol.y[:n].T, sol.y[n:].T
+    forces = muscle_force(ms, act, lm, lmt, zero)
+    prescribed = np.array([drives.force(t) for t in sol.t])
+    forces = np.where(drives.acting, np.where(drives.prescribed, prescribed, forces), 0.0)
+    return sol.t, act, forces, sol.nfev
+
+
+def simulate_isometric(model: FingerModel, data: FingerData, q: np.ndarray, drives_cfg: dict, *,
+                       duration: float, external_torques: np.ndarray | None = None,
+                       replace_muscles: tuple[str, ...] = (), undriven_act: bool = False,
+                       subtract_baseline: bool = True, steady_tolerance: float = 0.005,
+                       name: str = "case") -> IsometricResult:
+    """Run one isometric case and return forces, torques and the fingertip force.
+
+    Parameters
+    ----------
+    q : joint coordinates [rad] (free joints, model order)
+    drives_cfg : muscle name -> ``MuscleDrive``
+    external_torques : (nq,) [N m] added joint torques, flexion positive
+    replace_muscles : muscles removed (the external torques stand in for them)
+    undriven_act : whether muscles without a drive act at minimum activation
+    subtract_baseline : subtract the fingertip force with no drive (passive + gravity)
+    """
+    q = np.asarray(q, dtype=float)
+    ms = model.muscles
+    lmt = mt_lengths(model, data, q)
+    R = moment_arms(model, data, q)
+    drives = resolve_drives(ms, drives_cfg, lmt, undriven_act=undriven_act, excluded=replace_muscles)
+    t, act, forces, nfev = _integrate_fixed(model, drives, lmt, duration)
+    f_end = forces[-1]
+    tail = forces[t >= 0.9 * duration]
+    scale = np.maximum(np.abs(f_end), 1e-3 * ms.max_isometric_force)
+    steady = bool(np.all(np.ptp(tail, axis=0) <= steady_tolerance * scale))
+    tau_ext = np.zeros(model.nq) if external_torques is None else np.asarray(external_torques, float)
+    tau_muscle = R.T @ f_end + tau_ext
+    tau_passive = passive_joint_torques(model, q, np.zeros(model.nq))
+    F = static_fingertip_force(model, data, q, tau_muscle + tau_passive)
+    g = pin.computeGeneralizedGravity(model.pin_model, data.pin_data, q)
+    if subtract_baseline:
+        base_drives = resolve_drives(ms, {}, lmt, undriven_act=undriven_act, excluded=replace_muscles)
+        _, _, base_forces, _ = _integrate_fixed(model, base_drives, lmt, duration)
+        F0 = static_fingertip_force(model, data, q, R.T @ base_forces[-1] + tau_passive)
+    else:
+        F0 = np.zeros(3)
+    forward_kinematics(model, data, q)
+    oMd = data.pin_data.oMf[model.body_frames["distal"]]
+    F_case = F - F0
+    log.info("isometric %s: fingertip %s N (world), steady=%s, %d rhs", name, np.round(F_case, 4),
+             steady, nfev)
+    return IsometricResult(
+        name=name, q=q, t=t, activation=act, force=forces, mt_length=lmt, moment_arms=R,
+        muscle_torques=tau_muscle, passive_torques=tau_passive, gravity_torques=np.asarray(g).copy(),
+        fingertip_force_world=F_case, fingertip_force_distal=oMd.rotation.T @ F_case,
+        baseline_force_world=F0, steady=steady, target_activation=drives.target_activation,
+        acting=drives.acting, info={"rhs_evaluations": int(nfev)})

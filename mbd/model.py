@@ -1,0 +1,164 @@
+"""The multibody finger: an immutable model built once from the config, and a mutable workspace.
+
+Pinocchio's split is kept: :class:`FingerModel` holds the ``pin.Model``, the
+muscle parameters and the paths and is never changed; :class:`FingerData`
+holds ``pin.Data`` and scratch results. Algorithms are free functions taking
+``(model, data, ...)``. The metacarpal is the fixed world body; locked joints
+are folded into the placement of the next joint, so the model's coordinates
+are exactly :meth:`cosim.anatomy.Anatomy.free_joints`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from cosim.anatomy import JOINTS, SEGMENTS, Anatomy
+from .config import MbdConfig
+from .muscle import MuscleSet, build_muscle_set
+from .path import PathGeometry, Wrap, path_length
+
+__all__ = ["FingerModel", "FingerData", "build_finger", "new_data", "forward_kinematics",
+           "mt_lengths", "moment_arms", "fingertip_jacobian", "fingertip_position",
+           "passive_joint_torques", "q_from_posture"]
+
+
+@dataclass(frozen=True)
+class FingerModel:
+    """Constant description of the finger (never mutated by an algorithm)."""
+
+    pin_model: pin.Model
+    anatomy: Anatomy
+    config: MbdConfig
+    joint_names: tuple[str, ...]            # coordinate order (free joints)
+    body_frames: dict                       # segment name -> frame id
+    fingertip_frame: int
+    muscles: MuscleSet
+    paths: tuple[PathGeometry, ...]
+    passive: tuple = ()                     # per coordinate: PassiveJointConfig or None
+
+    @property
+    def nq(self) -> int:
+        return self.pin_model.nq
+
+
+@dataclass
+class FingerData:
+    """Mutable workspace of one simulation (one per thread/process)."""
+
+    pin_data: pin.Data
+    q: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def _segment_inertia(anatomy: Anatomy, name: str) -> pin.Inertia:
+    """Solid cylinder along x from the joint centre to the segment's length."""
+    seg = anatomy.segment(name)
+    m, r, length = anatomy.mass(name), seg.radius, seg.length
+    ixx = 0.5 * m * r ** 2
+    iyy = m * (3 * r ** 2 + length ** 2) / 12.0
+    return pin.Inertia(m, np.array([0.5 * length, 0.0, 0.0]), np.diag([ixx, iyy, iyy]))
+
+
+def build_finger(anatomy: Anatomy, cfg: MbdConfig) -> FingerModel:
+    """Build the Pinocchio finger, muscles and paths from the validated config."""
+    model = pin.Model()
+    model.name = "index_finger"
+    model.gravity.linear = np.array(cfg.gravity)
+    body_frames = {"metacarpal": model.addFrame(
+        pin.Frame("metacarpal", 0, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))}
+    parent_joint, pending = 0, pin.SE3.Identity()  # pending: child frame seen from parent joint
+    names = []
+    for joint_name, _, child in JOINTS:
+        joint = anatomy.joint(joint_name)
+        axis = np.array(joint.axis)
+        placement = pending * pin.SE3(np.eye(3), anatomy.joint_centre(joint_name))
+        if joint.locked:
+            pending = placement * pin.SE3(pin.AngleAxis(joint.locked_angle, axis).matrix(), np.zeros(3))
+        else:
+            jid = model.addJoint(parent_joint, pin.JointModelRevoluteUnaligned(axis), placement,
+                                 joint_name, np.array([1e3]), np.array([1e3]),
+                                 np.array([joint.lower]), np.array([joint.upper]))
+            names.append(joint_name)
+            parent_joint, pending = jid, pin.SE3.Identity()
+        if child in SEGMENTS:
+            model.appendBodyToJoint(parent_joint, _segment_inertia(anatomy, child), pending)
+            body_frames[child] = model.addFrame(pin.Frame(child, parent_joint, pending,
+                                                          pin.FrameType.BODY))
+    tip_placement = pending * pin.SE3(np.eye(3), anatomy.fingertip_point())
+    tip = model.addFrame(pin.Frame("fingertip", parent_joint, tip_placement, pin.FrameType.OP_FRAME))
+    muscles = build_muscle_set(cfg.muscles, cfg.muscle_model)
+    paths = tuple(_path_geometry(cfg.muscles[n], body_frames) for n in muscles.names)
+    passive = tuple(cfg.passive.joints.get(j) if cfg.passive.enabled else None for j in names)
+    return FingerModel(pin_model=model, anatomy=anatomy, config=cfg, joint_names=tuple(names),
+                       body_frames=dict(body_frames), fingertip_frame=tip, muscles=muscles,
+                       paths=paths, passive=passive)
+
+
+def _path_geometry(muscle, body_frames: dict) -> PathGeometry:
+    frames = tuple(body_frames[p.body] for p in muscle.path)
+    points = np.array([p.location for p in muscle.path])
+    wraps = tuple(Wrap(frame=body_frames[w.body], centre=np.array(w.centre), axis=np.array(w.axis),
+                       radius=w.radius, side=np.array(w.side, dtype=float), segment=w.segment)
+                  for w in muscle.wraps)
+    return PathGeometry(frames=frames, points=points, wraps=wraps)
+
+
+def new_data(model: FingerModel) -> FingerData:
+    return FingerData(pin_data=model.pin_model.createData(), q=np.zeros(model.nq))
+
+
+def q_from_posture(model: FingerModel, posture: dict) -> np.ndarray:
+    """Coordinates [rad] from a posture mapping (joint name -> angle [rad]); missing joints at 0."""
+    return np.array([posture.get(j, 0.0) for j in model.joint_names], dtype=float)
+
+
+def forward_kinematics(model: FingerModel, data: FingerData, q: np.ndarray) -> None:
+    pin.framesForwardKinematics(model.pin_model, data.pin_data, q)
+    data.q = np.array(q, dtype=float)
+
+
+def mt_lengths(model: FingerModel, data: FingerData, q: np.ndarray) -> np.ndarray:
+    """Musculotendon lengths [m] of all muscles at ``q``."""
+    forward_kinematics(model, data, q)
+    oMf = data.pin_data.oMf
+    return np.array([path_length(p, oMf) for p in model.paths])
+
+
+def moment_arms(model: FingerModel, data: FingerData, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """Moment arms ``-dl/dq`` [m], shape (n_muscles, nq), by central differences of the path length.
+
+    A flexion moment arm is positive (joint angles are positive in flexion).
+    """
+    q = np.asarray(q, dtype=float)
+    out = np.empty((model.muscles.n, model.nq))
+    for j in range(model.nq):
+        dq = np.zeros(model.nq)
+        dq[j] = h
+        out[:, j] = -(mt_lengths(model, data, q + dq) - mt_lengths(model, data, q - dq)) / (2 * h)
+    forward_kinematics(model, data, q)
+    return out
+
+
+def fingertip_position(model: FingerModel, data: FingerData, q: np.ndarray) -> np.ndarray:
+    forward_kinematics(model, data, q)
+    return data.pin_data.oMf[model.fingertip_frame].translation.copy()
+
+
+def fingertip_jacobian(model: FingerModel, data: FingerData, q: np.ndarray) -> np.ndarray:
+    """Linear Jacobian (3, nq) of the fingertip point in the world frame."""
+    J = pin.computeFrameJacobian(model.pin_model, data.pin_data, q, model.fingertip_frame,
+                                 pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    return J[:3].copy()
+
+
+def passive_joint_torques(model: FingerModel, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Passive elastic (double exponential) plus viscous joint torques [N m] on each coordinate."""
+    tau = np.zeros(model.nq)
+    for i, p in enumerate(model.passive):
+        if p is None:
+            continue
+        d = q[i] - p.neutral
+        bf, be = p.flexion_exponent, p.extension_exponent
+        tau[i] = -0.5 * p.stiffness * (np.expm1(bf * d) / bf - np.expm1(-be * d) / be) - p.damping * v[i]
+    return tau
