@@ -17,10 +17,10 @@ import pinocchio as pin
 from cosim.anatomy import JOINTS, SEGMENTS, Anatomy
 from .config import MbdConfig
 from .muscle import MuscleSet, build_muscle_set
-from .path import PathGeometry, Wrap, path_length
+from .path import PathGeometry, PathSet, Wrap, build_path_set, lengths_and_gradients, path_length
 
 __all__ = ["FingerModel", "FingerData", "build_finger", "new_data", "forward_kinematics",
-           "mt_lengths", "moment_arms", "fingertip_jacobian", "fingertip_position",
+           "mt_lengths", "moment_arms", "moment_arms_fd", "lengths_and_moment_arms", "fingertip_jacobian", "fingertip_position",
            "passive_joint_torques", "q_from_posture"]
 
 
@@ -36,6 +36,7 @@ class FingerModel:
     fingertip_frame: int
     muscles: MuscleSet
     paths: tuple[PathGeometry, ...]
+    path_set: PathSet
     passive: tuple = ()                     # per coordinate: PassiveJointConfig or None
 
     @property
@@ -92,7 +93,7 @@ def build_finger(anatomy: Anatomy, cfg: MbdConfig) -> FingerModel:
     passive = tuple(cfg.passive.joints.get(j) if cfg.passive.enabled else None for j in names)
     return FingerModel(pin_model=model, anatomy=anatomy, config=cfg, joint_names=tuple(names),
                        body_frames=dict(body_frames), fingertip_frame=tip, muscles=muscles,
-                       paths=paths, passive=passive)
+                       paths=paths, path_set=build_path_set(paths), passive=passive)
 
 
 def _path_geometry(muscle, body_frames: dict) -> PathGeometry:
@@ -125,11 +126,28 @@ def mt_lengths(model: FingerModel, data: FingerData, q: np.ndarray) -> np.ndarra
     return np.array([path_length(p, oMf) for p in model.paths])
 
 
-def moment_arms(model: FingerModel, data: FingerData, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
-    """Moment arms ``-dl/dq`` [m], shape (n_muscles, nq), by central differences of the path length.
+def lengths_and_moment_arms(model: FingerModel, data: FingerData,
+                            q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Musculotendon lengths [m] (n,) and moment arms ``-dl/dq`` [m] (n, nq), analytically.
 
-    A flexion moment arm is positive (joint angles are positive in flexion).
+    One kinematics pass and the frame Jacobians; a flexion moment arm is positive.
     """
+    pm, pd = model.pin_model, data.pin_data
+    q = np.asarray(q, dtype=float)
+    pin.computeJointJacobians(pm, pd, q)
+    pin.updateFramePlacements(pm, pd)
+    data.q = q.copy()
+    frames = model.path_set.frames
+    rot = np.array([pd.oMf[f].rotation for f in frames])
+    trans = np.array([pd.oMf[f].translation for f in frames])
+    jac = np.array([pin.getFrameJacobian(pm, pd, f, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+                    for f in frames])
+    lengths, grad = lengths_and_gradients(model.path_set, rot, trans, jac)
+    return lengths, -grad
+
+
+def moment_arms_fd(model: FingerModel, data: FingerData, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """Moment arms by central differences of the path length (the independent check)."""
     q = np.asarray(q, dtype=float)
     out = np.empty((model.muscles.n, model.nq))
     for j in range(model.nq):
@@ -138,6 +156,11 @@ def moment_arms(model: FingerModel, data: FingerData, q: np.ndarray, h: float = 
         out[:, j] = -(mt_lengths(model, data, q + dq) - mt_lengths(model, data, q - dq)) / (2 * h)
     forward_kinematics(model, data, q)
     return out
+
+
+def moment_arms(model: FingerModel, data: FingerData, q: np.ndarray) -> np.ndarray:
+    """Moment arms ``-dl/dq`` [m], shape (n_muscles, nq); flexion positive."""
+    return lengths_and_moment_arms(model, data, q)[1]
 
 
 def fingertip_position(model: FingerModel, data: FingerData, q: np.ndarray) -> np.ndarray:

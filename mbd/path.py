@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PathGeometry", "Wrap", "segment_length", "wrapped_length", "path_length"]
+__all__ = ["PathGeometry", "Wrap", "PathSet", "segment_length", "wrapped_length", "path_length",
+           "build_path_set", "lengths_and_gradients"]
 
 
 @dataclass(frozen=True)
@@ -38,36 +39,48 @@ class PathGeometry:
     wraps: tuple[Wrap, ...]
 
 
+def _cross_cols(r: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """r x m column by column: r (..., 3), m (..., 3, k) -> (..., 3, k); np.cross is slow here."""
+    r0, r1, r2 = r[..., 0, None], r[..., 1, None], r[..., 2, None]
+    m0, m1, m2 = m[..., 0, :], m[..., 1, :], m[..., 2, :]
+    return np.stack([r1 * m2 - r2 * m1, r2 * m0 - r0 * m2, r0 * m1 - r1 * m0], axis=-2)
+
+
 def segment_length(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(b - a))
 
 
 def wrapped_length(a: np.ndarray, b: np.ndarray, centre: np.ndarray, axis: np.ndarray,
-                   radius: float, side: np.ndarray) -> tuple[float, bool]:
-    """Length of the shortest path from ``a`` to ``b`` passing the cylinder on ``side``.
+                   radius: float, side: np.ndarray) -> tuple[float, bool, np.ndarray, np.ndarray]:
+    """Shortest path from ``a`` to ``b`` passing the cylinder on ``side`` (all in one frame).
 
-    All vectors in one frame. Returns (length, wrapped).
+    Returns (length, wrapped, t_a, t_b): t_a is the unit direction in which the
+    path leaves ``a`` and t_b the one in which it arrives at ``b``, so that
+    dl = t_b . db - t_a . da for end point motions relative to the cylinder.
     """
+    straight = b - a
+    length = float(np.linalg.norm(straight))
+    t_straight = straight / max(length, 1e-300)
     e3 = axis
     e1 = side - np.dot(side, e3) * e3
     n1 = np.linalg.norm(e1)
     if n1 < 1e-12:
         raise ValueError("the wrap side must not be parallel to the cylinder axis")
     e1 = e1 / n1
-    e2 = np.cross(e3, e1)
+    e2 = np.array([e3[1] * e1[2] - e3[2] * e1[1], e3[2] * e1[0] - e3[0] * e1[2],
+                   e3[0] * e1[1] - e3[1] * e1[0]])
     ra, rb = a - centre, b - centre
     pa = np.array([ra @ e1, ra @ e2])
     pb = np.array([rb @ e1, rb @ e2])
-    da, db = np.hypot(*pa), np.hypot(*pb)
-    straight = segment_length(a, b)
-    if da <= radius or db <= radius:
-        return straight, False  # an end point inside the cylinder: no wrap (OpenSim does the same)
+    da, db = float(np.hypot(pa[0], pa[1])), float(np.hypot(pb[0], pb[1]))
+    if da <= radius or db <= radius:  # an end point inside the cylinder: no wrap (as OpenSim)
+        return length, False, t_straight, t_straight
     d = pb - pa
     t = np.clip(-(pa @ d) / max(d @ d, 1e-300), 0.0, 1.0)
-    closest = pa + t * d
-    if np.hypot(*closest) >= radius:
-        return straight, False
-    # tangent points for going round counter-clockwise (+) and clockwise (-) in the (e1, e2) plane
+    if np.hypot(*(pa + t * d)) >= radius:
+        return length, False, t_straight, t_straight
+    # tangent points for going round counter-clockwise (+1) or clockwise (-1) in (e1, e2);
+    # keep the sense whose arc midpoint lies on the +e1 (``side``) side
     phi_a, phi_b = np.arctan2(pa[1], pa[0]), np.arctan2(pb[1], pb[0])
     beta_a, beta_b = np.arccos(radius / da), np.arccos(radius / db)
     best = None
@@ -75,14 +88,20 @@ def wrapped_length(a: np.ndarray, b: np.ndarray, centre: np.ndarray, axis: np.nd
         ta = phi_a + sense * beta_a
         tb = phi_b - sense * beta_b
         arc = (sense * (tb - ta)) % (2 * np.pi)
-        mid = ta + sense * 0.5 * arc
-        on_side = np.cos(mid)  # side is +e1 by construction
+        on_side = np.cos(ta + sense * 0.5 * arc)
         if best is None or on_side > best[0]:
-            best = (on_side, arc)
-    arc = best[1]
-    plane = np.sqrt(da ** 2 - radius ** 2) + radius * arc + np.sqrt(db ** 2 - radius ** 2)
-    dz = (rb - ra) @ e3
-    return float(np.hypot(plane, dz)), True
+            best = (on_side, arc, ta, tb)
+    _, arc, ta, tb = best
+    la, lb = np.sqrt(da ** 2 - radius ** 2), np.sqrt(db ** 2 - radius ** 2)
+    plane = la + radius * arc + lb
+    za, zb = ra @ e3, rb @ e3
+    z_ta = za + (zb - za) * la / plane
+    z_tb = za + (zb - za) * (la + radius * arc) / plane
+    point_a = centre + radius * (np.cos(ta) * e1 + np.sin(ta) * e2) + z_ta * e3
+    point_b = centre + radius * (np.cos(tb) * e1 + np.sin(tb) * e2) + z_tb * e3
+    t_a = (point_a - a) / np.linalg.norm(point_a - a)
+    t_b = (b - point_b) / np.linalg.norm(b - point_b)
+    return float(np.hypot(plane, zb - za)), True, t_a, t_b
 
 
 def path_length(path: PathGeometry, frame_placements: list) -> float:
@@ -94,6 +113,71 @@ def path_length(path: PathGeometry, frame_placements: list) -> float:
         centre = oMw.act(w.centre)
         axis = oMw.rotation @ w.axis
         side = oMw.rotation @ w.side
-        lengths[w.segment], _ = wrapped_length(world[w.segment], world[w.segment + 1], centre, axis,
+        lengths[w.segment], *_ = wrapped_length(world[w.segment], world[w.segment + 1], centre, axis,
                                                w.radius, side)
     return float(sum(lengths))
+
+
+@dataclass(frozen=True)
+class PathSet:
+    """All muscles' paths flattened into arrays, for one vectorised pass per posture."""
+
+    frames: tuple[int, ...]          # the distinct frame ids used; arrays below index into it
+    point_frame: np.ndarray          # (P,) index into ``frames``
+    point_local: np.ndarray          # (P, 3)
+    seg_start: np.ndarray            # (S,) point index of each segment's start (end = start + 1)
+    seg_muscle: np.ndarray           # (S,) muscle index
+    wrapped: tuple                   # ((segment index, Wrap, frame index), ...)
+    n_muscles: int
+
+
+def build_path_set(paths: tuple[PathGeometry, ...]) -> PathSet:
+    frames = sorted({f for p in paths for f in p.frames} | {w.frame for p in paths for w in p.wraps})
+    fidx = {f: i for i, f in enumerate(frames)}
+    pf, pl, ss, sm, wr = [], [], [], [], []
+    for m, p in enumerate(paths):
+        base = len(pf)
+        pf += [fidx[f] for f in p.frames]
+        pl += list(p.points)
+        wraps = {w.segment: w for w in p.wraps}
+        for k in range(len(p.frames) - 1):
+            if k in wraps:
+                wr.append((len(ss), wraps[k], fidx[wraps[k].frame]))
+            ss.append(base + k)
+            sm.append(m)
+    return PathSet(frames=tuple(frames), point_frame=np.array(pf), point_local=np.array(pl),
+                   seg_start=np.array(ss), seg_muscle=np.array(sm), wrapped=tuple(wr),
+                   n_muscles=len(paths))
+
+
+def lengths_and_gradients(ps: PathSet, rot: np.ndarray, trans: np.ndarray,
+                          jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lengths (n,) and dl/dq (n, nq) of all paths, given per used frame its world rotation
+    (F, 3, 3), origin (F, 3) and world-aligned Jacobian (F, 6, nq)."""
+    R, o, J = rot[ps.point_frame], trans[ps.point_frame], jac[ps.point_frame]
+    world = np.einsum("pij,pj->pi", R, ps.point_local) + o
+    r = world - o
+    jv, jw = J[:, :3], J[:, 3:]
+    # J_p = J_v - [r]x J_w  (r x (J_w column) for each column)
+    pj = jv - _cross_cols(r, jw)
+    a, b = world[ps.seg_start], world[ps.seg_start + 1]
+    d = b - a
+    seg_len = np.linalg.norm(d, axis=1)
+    u = d / np.maximum(seg_len, 1e-300)[:, None]
+    seg_grad = np.einsum("si,siq->sq", u, pj[ps.seg_start + 1] - pj[ps.seg_start])
+    for s, w, fi in ps.wrapped:
+        Rw, ow = rot[fi], trans[fi]
+        length, wrapped, t_a, t_b = wrapped_length(a[s], b[s], Rw @ w.centre + ow, Rw @ w.axis,
+                                                   w.radius, Rw @ w.side)
+        if not wrapped:
+            continue
+        jvw, jww = jac[fi, :3], jac[fi, 3:]
+        ja_c = jvw - _cross_cols(a[s] - ow, jww)
+        jb_c = jvw - _cross_cols(b[s] - ow, jww)
+        k = ps.seg_start[s]
+        seg_len[s] = length
+        seg_grad[s] = t_b @ (pj[k + 1] - jb_c) - t_a @ (pj[k] - ja_c)
+    lengths = np.bincount(ps.seg_muscle, seg_len, minlength=ps.n_muscles)
+    grad = np.zeros((ps.n_muscles, jac.shape[2]))
+    np.add.at(grad, ps.seg_muscle, seg_grad)
+    return lengths, grad
