@@ -18,5 +18,5 @@ __all__ = ["Config", "load_config", "config_hash", "run", "CosimError", "ConfigE
 
 def run(cfg: Config, out_dir: str, progress=None) -> dict:
     """Run ``cfg``'s study and write its results under ``out_dir``; returns the summary."""
-    from .run import run_study
+    from .runner import run_study
     return run_study(cfg, out_dir, progress)

@@ -35,7 +35,7 @@ def cmd_check(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from .run import run_study
+    from .runner import run_study
     cfg = _load(args)
     summary = run_study(cfg, args.output, progress=_progress(sys.stderr))
     ok = summary.get("all_steady", True) and summary.get("all_converged", True)

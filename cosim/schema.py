@@ -406,7 +406,8 @@ def build(cls: type, raw: Any, path: str, problems: list[ConfigProblem]) -> Any:
     check = getattr(obj, "_check", None)
     if check is not None:
         for sub, value, problem, allowed in check():
-            problems.append(ConfigProblem(f"{path}.{sub}" if path else sub, value, problem, allowed))
+            where = ".".join(x for x in (path, sub) if x)
+            problems.append(ConfigProblem(where, value, problem, allowed))
     return obj
 
 

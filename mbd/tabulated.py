@@ -16,7 +16,7 @@ __all__ = ["Tabulated"]
 class Tabulated:
     """Cubic Hermite table of ``curve`` on its domain; same ``__call__``/``derivative`` API."""
 
-    def __init__(self, curve, n: int = 4001):
+    def __init__(self, curve, n: int = 8001):
         lo, hi = curve.domain
         self.curve = curve
         self.x = np.linspace(lo, hi, n)

@@ -1,0 +1,157 @@
+"""Multibody finger: kinematics, dynamics and path geometry checked against independent computations."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import cosim
+from mbd.isometric import sagittal, static_fingertip_force
+from mbd.model import (build_finger, fingertip_jacobian, fingertip_position, lengths_and_moment_arms,
+                       moment_arms_fd, mt_lengths, new_data)
+from mbd.path import wrapped_length
+
+POSTURES = [np.radians(p) for p in ((0, 0, 0), (0, 45, 30), (30, 45, 15), (60, 90, 60), (-20, 5, -10))]
+
+
+def test_coordinates_are_the_free_joints(finger):
+    assert finger.joint_names == ("mcp", "pip", "dip")
+    assert finger.nq == 3
+
+
+def test_rest_posture_geometry(finger, data, iso_config):
+    a = iso_config.anatomy
+    tip = fingertip_position(finger, data, np.zeros(3))
+    expected = a.metacarpal.length + a.proximal.length + a.middle.length + a.distal.length
+    assert tip == pytest.approx([expected, 0, 0], abs=1e-12)
+
+
+def test_flexion_turns_the_finger_volar(finger, data):
+    tip = fingertip_position(finger, data, np.radians([30, 0, 0]))
+    assert tip[2] < 0
+
+
+def test_analytic_moment_arms_match_finite_differences(finger, data):
+    for q in POSTURES:
+        lengths, R = lengths_and_moment_arms(finger, data, q)
+        assert lengths == pytest.approx(mt_lengths(finger, data, q), abs=1e-14)
+        assert np.abs(R - moment_arms_fd(finger, data, q)).max() < 1e-9
+
+
+def test_aba_matches_inverse_of_crba(finger, data):
+    rng = np.random.default_rng(0)
+    q, v, tau = rng.uniform(0, 1, 3), rng.normal(size=3), 1e-3 * rng.normal(size=3)
+    pm, pd = finger.pin_model, data.pin_data
+    acc = pin.aba(pm, pd, q, v, tau)
+    M = pin.crba(pm, pd, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    nle = pin.nonLinearEffects(pm, pd, q, v)
+    assert acc == pytest.approx(np.linalg.solve(M, tau - nle), rel=1e-9)
+
+
+def test_static_fingertip_force_matches_rnea_with_external_force(finger, data):
+    """tau = g + J^T F: rnea at rest with the opposite force applied at the tip gives tau back."""
+    q = np.radians([0, 45, 30])
+    tau = np.array([0.01, -0.004, 0.002])
+    F = static_fingertip_force(finger, data, q, tau)
+    pm, pd = finger.pin_model, data.pin_data
+    pin.framesForwardKinematics(pm, pd, q)
+    frame = pm.frames[finger.fingertip_frame]
+    oMi = pd.oMi[frame.parentJoint]
+    tip = pd.oMf[finger.fingertip_frame].translation
+    # the support pushes on the finger with -F at the tip; fext is in the joint's local frame
+    world_wrench = pin.Force(-F, np.cross(tip, -F))  # at the world origin, world axes
+    fext = [pin.Force.Zero() for _ in range(pm.njoints)]
+    fext[frame.parentJoint] = oMi.actInv(world_wrench)
+    rnea_tau = pin.rnea(pm, pd, q, np.zeros(3), np.zeros(3), fext)
+    assert rnea_tau == pytest.approx(tau, abs=1e-12)
+
+
+def test_non_unit_axis_gives_the_same_kinematics():
+    base = cosim.load_config("configs/mbd_isometric.yaml")
+    scaled = cosim.load_config("configs/mbd_isometric.yaml", overrides=["anatomy.pip.axis=[0, 3.0, 0.15]"])
+    q = np.radians([10, 40, 20])
+    m1, m2 = build_finger(base.anatomy, base.mbd), build_finger(scaled.anatomy, scaled.mbd)
+    assert fingertip_position(m1, new_data(m1), q) == pytest.approx(
+        fingertip_position(m2, new_data(m2), q), abs=1e-14)
+
+
+def test_locked_joint_equals_unlocked_at_the_lock_angle():
+    locked = cosim.load_config("configs/mbd_isometric.yaml",
+                               overrides=["anatomy.mcp_abduction.locked_angle_deg=10"])
+    free = cosim.load_config("configs/mbd_isometric.yaml", overrides=["anatomy.mcp_abduction.locked=false"])
+    ml, mf = build_finger(locked.anatomy, locked.mbd), build_finger(free.anatomy, free.mbd)
+    assert mf.joint_names == ("mcp", "mcp_abduction", "pip", "dip")
+    ql = np.radians([20, 30, 10])
+    qf = np.radians([20, 10, 30, 10])
+    assert fingertip_position(ml, new_data(ml), ql) == pytest.approx(
+        fingertip_position(mf, new_data(mf), qf), abs=1e-14)
+
+
+def test_abduction_moves_the_tip_radially():
+    free = cosim.load_config("configs/mbd_isometric.yaml", overrides=["anatomy.mcp_abduction.locked=false"])
+    m = build_finger(free.anatomy, free.mbd)
+    assert fingertip_position(m, new_data(m), np.radians([0, 10, 0, 0]))[1] > 0
+
+
+def test_segment_masses_and_inertia_from_geometry(finger, iso_config):
+    a = iso_config.anatomy
+    total = sum(i.mass for i in finger.pin_model.inertias)
+    assert total == pytest.approx(a.proximal.mass + a.middle.mass + a.distal.mass, rel=1e-12)
+
+
+def test_density_gives_cylinder_mass():
+    cfg = cosim.load_config("configs/mbd_isometric.yaml", overrides=["anatomy.distal.mass_g=null"])
+    a = cfg.anatomy
+    assert a.mass("distal") == pytest.approx(1100 * math.pi * a.distal.radius ** 2 * a.distal.length)
+
+
+# --- wrapping geometry against closed forms ------------------------------------------
+
+def test_symmetric_wrap_length_is_tangent_arc_tangent():
+    R, d = 0.01, 0.03
+    a, b = np.array([-d, 0.0, 0.0]), np.array([d, 0.0, 0.0])
+    length, wrapped, *_ = wrapped_length(a, b, np.zeros(3), np.array([0, 0, 1.0]), R, np.array([0, 1.0, 0]))
+    beta = math.acos(R / d)
+    arc = math.pi - 2 * beta
+    assert wrapped
+    assert length == pytest.approx(2 * math.sqrt(d * d - R * R) + R * arc, rel=1e-12)
+
+
+def test_helical_wrap_adds_axial_offset():
+    R, d, dz = 0.01, 0.03, 0.02
+    a, b = np.array([-d, 0.0, 0.0]), np.array([d, 0.0, dz])
+    length, *_ = wrapped_length(a, b, np.zeros(3), np.array([0, 0, 1.0]), R, np.array([0, 1.0, 0]))
+    planar = 2 * math.sqrt(d * d - R * R) + R * (math.pi - 2 * math.acos(R / d))
+    assert length == pytest.approx(math.hypot(planar, dz), rel=1e-12)
+
+
+def test_segment_clear_of_cylinder_stays_straight():
+    a, b = np.array([-0.03, 0.02, 0.0]), np.array([0.03, 0.02, 0.0])
+    length, wrapped, *_ = wrapped_length(a, b, np.zeros(3), np.array([0, 0, 1.0]), 0.01, np.array([0, 1.0, 0]))
+    assert not wrapped and length == pytest.approx(0.06)
+
+
+def test_wrapped_tendon_moment_arm_equals_cylinder_radius(finger, data):
+    """EDC wraps coaxially with the PIP and DIP axes when flexed: moment arm = -radius."""
+    R = lengths_and_moment_arms(finger, data, np.radians([0, 45, 30]))[1]
+    edc = finger.muscles.index("EDC")
+    assert R[edc, 1] == pytest.approx(-0.0035, rel=1e-6)
+    assert R[edc, 2] == pytest.approx(-0.0025, rel=1e-6)
+
+
+def test_sagittal_direction_convention():
+    assert sagittal(np.array([1.0, 5.0, 0.0])) == pytest.approx((1.0, 0.0))
+    assert sagittal(np.array([0.0, 0.0, 2.0])) == pytest.approx((2.0, 90.0))
+    assert sagittal(np.array([-1.0, 0.0, 1.0]))[1] == pytest.approx(135.0)
+
+
+def test_fingertip_jacobian_matches_finite_differences(finger, data):
+    q = np.radians([10, 40, 20])
+    J = fingertip_jacobian(finger, data, q)
+    h = 1e-7
+    fd = np.column_stack([(fingertip_position(finger, data, q + h * e) - fingertip_position(finger, data, q - h * e))
+                          / (2 * h) for e in np.eye(3)])
+    assert J == pytest.approx(fd, abs=1e-8)

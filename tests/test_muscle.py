@@ -1,0 +1,97 @@
+"""Hill-type muscles: activation dynamics, equilibrium, isometric force reaching its target."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim.study_config import MuscleDrive
+from mbd.curves import ActiveForceLengthCurve, TendonForceLengthCurve
+from mbd.isometric import simulate_isometric
+from mbd.muscle import (activation_derivative, activation_for_force, equilibrium_fiber_length,
+                        fiber_force_along_tendon, fiber_velocity, rigid_fiber_length, tendon_force)
+from mbd.tabulated import Tabulated
+
+
+def test_activation_derivative_by_hand(finger):
+    ms = finger.muscles
+    a = np.full(ms.n, 0.2)
+    up = activation_derivative(ms, np.ones(ms.n), a)
+    down = activation_derivative(ms, np.zeros(ms.n), a)
+    assert up[0] == pytest.approx((1 - 0.2) / (0.010 * (0.5 + 1.5 * 0.2)))
+    assert down[0] == pytest.approx((0.01 - 0.2) / (0.040 / (0.5 + 1.5 * 0.2)))
+
+
+def test_equilibrium_balances_fibre_and_tendon(finger, data):
+    from mbd.model import mt_lengths
+    ms = finger.muscles
+    lmt = mt_lengths(finger, data, np.radians([0, 45, 30]))
+    for a in (0.05, 0.3, 1.0):
+        act = np.full(ms.n, a)
+        lm = equilibrium_fiber_length(ms, act, lmt)
+        fibre = fiber_force_along_tendon(ms, act, lm, np.zeros(ms.n))
+        tendon = tendon_force(ms, lm, lmt)
+        assert fibre == pytest.approx(tendon, rel=1e-8, abs=1e-9)
+        assert np.abs(fiber_velocity(ms, act, lm, lmt)).max() < 1e-8
+
+
+def test_activation_for_force_round_trip(finger, data):
+    from mbd.model import mt_lengths
+    ms = finger.muscles
+    lmt = mt_lengths(finger, data, np.radians([0, 45, 30]))
+    i = ms.index("EDC")
+    target = 0.1 * ms.max_isometric_force[i]
+    a = activation_for_force(ms, i, target, lmt[i])
+    act = np.full(ms.n, a)
+    lm = equilibrium_fiber_length(ms, act, lmt)
+    assert tendon_force(ms, lm, lmt)[i] == pytest.approx(target, rel=1e-9)
+
+
+def test_unreachable_force_is_refused(finger, data):
+    from mbd.model import mt_lengths
+    ms = finger.muscles
+    lmt = mt_lengths(finger, data, np.radians([0, 45, 30]))
+    i = ms.index("EDC")
+    with pytest.raises(ValueError, match="activation"):
+        activation_for_force(ms, i, 2.0 * ms.max_isometric_force[i], lmt[i])
+
+
+def test_rigid_tendon_fibre_length_keeps_thickness(finger):
+    ms = finger.muscles
+    lmt = ms.tendon_slack_length + ms.optimal_fiber_length * np.cos(ms.pennation_angle)
+    assert rigid_fiber_length(ms, lmt) == pytest.approx(ms.optimal_fiber_length, rel=1e-12)
+
+
+def test_isometric_force_reaches_target_and_is_steady(finger, data):
+    q = np.radians([0, 45, 30])
+    res = simulate_isometric(finger, data, q, {"LUM": MuscleDrive(target_force_fraction=0.1)}, duration=0.5)
+    i = finger.muscles.index("LUM")
+    assert res.force[-1, i] == pytest.approx(0.1 * finger.muscles.max_isometric_force[i], rel=1e-4)
+    assert res.steady
+    assert res.force[0, i] < 0.5 * res.force[-1, i]  # it starts from minimum activation
+    assert res.acting.sum() == 1
+
+
+def test_external_torques_replace_a_muscle(finger, data):
+    """Simulation (b): the muscle's own torques given as external torques give the same tip force."""
+    q = np.radians([0, 45, 30])
+    drive = {"EDC": MuscleDrive(target_force_fraction=0.1)}
+    muscle = simulate_isometric(finger, data, q, drive, duration=0.3)
+    replaced = simulate_isometric(finger, data, q, {}, duration=0.3,
+                                  external_torques=muscle.muscle_torques, replace_muscles=("EDC",))
+    assert replaced.fingertip_force_world == pytest.approx(muscle.fingertip_force_world, rel=1e-9, abs=1e-12)
+
+
+def test_prescribed_force_table(finger, data):
+    q = np.radians([0, 45, 30])
+    res = simulate_isometric(finger, data, q, {"FPI": MuscleDrive(force_table=((0.0, 0.0), (0.1, 2.0)))},
+                             duration=0.2)
+    assert res.force[-1, finger.muscles.index("FPI")] == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("curve", [ActiveForceLengthCurve(minimum_value=0.0), TendonForceLengthCurve()])
+def test_tabulated_curves_match_exact(curve):
+    tab = Tabulated(curve)
+    lo, hi = curve.domain
+    x = np.linspace(lo - 0.2, hi + 0.2, 3001)
+    assert np.abs(tab(x) - curve.value(x)).max() < 1e-10
+    assert np.abs(tab.derivative(x) - curve.derivative(x)).max() < 1e-6

@@ -1,0 +1,63 @@
+"""The shipped studies run end to end and write the public summary."""
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+
+import cosim
+
+from conftest import CONFIGS
+
+DIRECTION_SIGNS = {  # seed 001, section 3.2: in the distal phalanx frame
+    "EDC": (90.0, 180.0), "EI": (90.0, 180.0),   # proximal and dorsal
+    "FPI": (0.0, 90.0), "LUM": (0.0, 90.0),      # distal and dorsal
+}
+
+
+@pytest.fixture(scope="module")
+def iso_summary(tmp_path_factory):
+    out = tmp_path_factory.mktemp("iso")
+    cfg = cosim.load_config(os.path.join(CONFIGS, "mbd_isometric.yaml"))
+    cosim.run(cfg, str(out))
+    with open(out / "summary.json") as fh:
+        return out, json.load(fh)
+
+
+def test_isometric_summary_has_the_public_keys(iso_summary):
+    out, s = iso_summary
+    assert set(s) >= {"config_hash", "versions", "cases"}
+    assert [c["name"] for c in s["cases"]] == ["EDC", "EI", "FPI", "LUM"]
+    for c in s["cases"]:
+        assert set(c) >= {"name", "posture_deg", "muscle_forces_N", "moment_arms_m", "joint_moments_Nm",
+                          "fingertip_force_N", "fingertip_sagittal"}
+        assert c["posture_deg"] == {"mcp": 0.0, "pip": 45.0, "dip": 30.0}
+        assert set(c["fingertip_force_N"]) == {"world", "distal"}
+        assert set(c["moment_arms_m"]["EDC"]) == {"mcp", "pip", "dip"}
+    for name in ("summary.json", "fingertip_forces.csv", "fingertip_forces.png", "timeseries_EDC.csv",
+                 "config.resolved.yaml"):
+        assert (out / name).exists()
+
+
+def test_isometric_forces_are_ten_percent_of_f0(iso_summary, iso_config):
+    _, s = iso_summary
+    for c in s["cases"]:
+        f0 = iso_config.mbd.muscles[c["name"]].max_isometric_force
+        assert c["muscle_forces_N"][c["name"]] == pytest.approx(0.1 * f0, rel=1e-3)
+
+
+def test_fingertip_directions_match_the_published_description(iso_summary):
+    _, s = iso_summary
+    for c in s["cases"]:
+        lo, hi = DIRECTION_SIGNS[c["name"]]
+        assert lo < c["fingertip_sagittal"]["direction_deg"] < hi, c["name"]
+
+
+def test_forward_study_runs_and_extends_the_finger(tmp_path):
+    cfg = cosim.load_config(os.path.join(CONFIGS, "mbd_free_extension.yaml"),
+                            overrides=["study.duration_s=0.08"])
+    s = cosim.run(cfg, str(tmp_path))
+    assert s["converged"]
+    assert s["final_posture_deg"]["pip"] < s["initial_posture_deg"]["pip"]
+    assert (tmp_path / "trajectory.csv").exists() and (tmp_path / "joint_angles.png").exists()
