@@ -46,7 +46,7 @@ class Segment:
                             "(soft tissue included)")
     mass: float | None = setting(Number("g", gt=0), None, optional=True,
                                  doc="segment mass; null derives it from density and the cylinder")
-    bone_radius: float = setting(Number("mm", gt=0), 4.0, doc="radius of the bone's contact surface "
+    bone_radius: float = setting(Number("mm", gt=0), 0.004, doc="radius of the bone's contact surface "
                                  "used by the FE model (dorsal half-height of the shaft)")
 
 

@@ -433,7 +433,7 @@ def reference(cls: type, prefix: str = "", seen: set | None = None) -> list[str]
             default = f" Default: `{shown}`."
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:  # type: ignore[misc]
             default = " Required."
-        lines.append(f"- `{key}` ({spec.describe()}): {f.metadata['doc']}{default}")
+        lines.append(f"- `{key}` ({spec.describe()}): {f.metadata['doc']}.{default}")
         inner = spec
         while isinstance(inner, (Mapping, Sequence)):
             inner, key = inner.item, key + (".NAME" if isinstance(inner, Mapping) else "[i]")

@@ -146,3 +146,20 @@ def test_cli_config_reference_lists_keys():
 def test_override_into_missing_list_item_is_an_error():
     with pytest.raises(ConfigError, match="no such list item"):
         apply_overrides({"study": {"cases": []}}, ["study.cases[3].name=x"])
+
+
+def test_docs_config_reference_is_current():
+    out = _cli("config-reference")
+    with open(os.path.join(os.path.dirname(CONFIGS), "docs", "config_reference.md")) as fh:
+        assert fh.read() == out.stdout, "regenerate with: cosim config-reference > docs/config_reference.md"
+
+
+def test_origins_put_fibres_at_optimal_length_at_the_validation_posture(iso_config):
+    """The rule stated in configs/finger.yaml for the origin points (to 0.1 mm)."""
+    import numpy as np
+    from mbd.model import build_finger, mt_lengths, new_data
+    model = build_finger(iso_config.anatomy, iso_config.mbd)
+    lengths = mt_lengths(model, new_data(model), np.radians([0, 45, 30]))
+    ms = model.muscles
+    expected = ms.tendon_slack_length + ms.optimal_fiber_length * np.cos(ms.pennation_angle)
+    assert np.abs(lengths - expected).max() < 1e-4
