@@ -205,3 +205,29 @@ mbd:
       wraps:
         - {body: proximal, centre_mm: [43.6, 0.0, 0.0], axis: [0.0, 1.0, 0.05], radius_mm: 2.8, segment: 3, side: [0, 0, 1]}
         - {body: middle, centre_mm: [24.7, 0.0, 0.0], axis: [0.0, 1.0, -0.05], radius_mm: 2.3, segment: 5, side: [0, 0, 1]}
+
+fem:
+  mesh: {size_mm: 1.5, layers: 1}
+  # Regions: tangent moduli of Table 1 of the reference study (Qian et al. 2014).
+  # Poisson ratio 0.3 and thicknesses are assumed (the study's shell thicknesses are not
+  # given; extensor apparatus bands are of the order of 0.5-1 mm thick).
+  regions:
+    central_band: {modulus_MPa: 100.61, poisson_ratio: 0.3, thickness_mm: 0.8}
+    lateral_bands: {modulus_MPa: 105.38, poisson_ratio: 0.3, thickness_mm: 0.8}
+    sagittal_band: {modulus_MPa: 54.68, poisson_ratio: 0.3, thickness_mm: 0.5}
+    central_slip: {modulus_MPa: 100.76, poisson_ratio: 0.3, thickness_mm: 0.8}
+    terminal_slip: {modulus_MPa: 89.67, poisson_ratio: 0.3, thickness_mm: 0.7}
+  # Tension-only springs (group totals). Stiffnesses assumed: adhesions and the joint
+  # capsule compliant compared with the bands (Garcia-Elias et al. 1991: ~275 N/mm for
+  # band segments, ~40 N/mm for intercrossing fibres), insertions stiff.
+  springs:
+    radial_adhesion: {stiffness_N_per_mm: 5.0}
+    ulnar_adhesion: {stiffness_N_per_mm: 5.0}
+    joint_capsule: {stiffness_N_per_mm: 10.0}
+    central_slip_insertion: {stiffness_N_per_mm: 500.0}
+    terminal_slip_insertion: {stiffness_N_per_mm: 500.0}
+    sagittal_band_anchor: {stiffness_N_per_mm: 20.0}
+  tendons:
+    EDC: {line_of_action: [-1.0, 0.0, 0.0]}
+    FPI: {line_of_action: [-1.0, -0.1, -0.3]}
+    LUM: {line_of_action: [-1.0, 0.1, -0.4]}

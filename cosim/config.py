@@ -18,10 +18,11 @@ from typing import Any, Iterable
 import numpy as np
 import yaml
 
-from .anatomy import Anatomy, FLEXION_JOINTS
+from .anatomy import Anatomy
 from .errors import ConfigError, ConfigProblem
 from .schema import Nested, Tagged, Text, build, set_base_dir, setting, to_raw
 from .study_config import STUDY_TYPES
+from fem.config import FemConfig
 from mbd.config import BODIES, MbdConfig
 
 __all__ = ["Config", "load_config", "load_raw", "apply_overrides", "validate", "config_hash",
@@ -36,6 +37,8 @@ class Config:
 
     anatomy: Anatomy = setting(Nested(Anatomy), doc="finger anatomy shared by FE and MBD")
     mbd: MbdConfig = setting(Nested(MbdConfig), doc="multibody finger and muscles")
+    fem: FemConfig | None = setting(Nested(FemConfig), None, optional=True,
+                                    doc="FE extensor apparatus (needed by FE and cosimulation studies)")
     study: Any = setting(Tagged(STUDY_TYPES), doc="what to run")
     description: str = setting(Text(), "", doc="free text")
 

@@ -37,7 +37,7 @@ def plot_sagittal_forces(path: str, forces_distal: dict, *, title: str = "",
     ax.axhline(0, color="0.8", lw=0.8)
     ax.axvline(0, color="0.8", lw=0.8)
     ax.set_aspect("equal")
-    ax.set_xlabel("distal  <-  F_x [N]  ->  (+ distal)")
+    ax.set_xlabel("F_x [N] (+ distal)")
     ax.set_ylabel("F_z [N] (+ dorsal)")
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=8, loc="best")

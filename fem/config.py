@@ -1,0 +1,115 @@
+"""Config sections of the FE extensor apparatus: geometry, regions, springs, contact, loading.
+
+Geometry is given as a flat pattern over the dorsum of the finger: ``x``
+positions are measured along the finger from a joint centre (positive
+distal), lateral positions ``s`` as arc length from the dorsal midline
+(positive radial). The mesh script wraps the pattern over the bones of the
+shared anatomy at the rest posture, so FE and MBD can never disagree on frames.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterator
+
+from cosim.schema import Boolean, Mapping, Nested, Number, Vector, setting
+
+__all__ = ["REGIONS", "SPRING_GROUPS", "TENDONS", "MeshConfig", "ApparatusGeometry", "RegionConfig",
+           "SpringGroupConfig", "ContactConfig", "TendonConfig", "SolverConfig", "FemConfig"]
+
+REGIONS = ("central_band", "lateral_bands", "sagittal_band", "central_slip", "terminal_slip")
+SPRING_GROUPS = ("radial_adhesion", "ulnar_adhesion", "joint_capsule", "central_slip_insertion",
+                 "terminal_slip_insertion", "sagittal_band_anchor")
+TENDONS = ("EDC", "FPI", "LUM")
+
+
+@dataclass(frozen=True, kw_only=True)
+class MeshConfig:
+    size: float = setting(Number("mm", gt=0), 0.0015, doc="target element edge in the pattern")
+    layers: int = setting(Number(integer=True, ge=1, le=4), 1, doc="hexahedral layers through the thickness")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ApparatusGeometry:
+    """Flat-pattern dimensions (x along the finger from the named joint, s arc from the midline).
+
+    Defaults: index-finger extensor anatomy at the scale of the An et al. 1983
+    segments, assumed from descriptions of the apparatus (Garcia-Elias et al. 1991;
+    Schultz et al. 1981) since the reference study's MRI mesh is not public.
+    """
+
+    edc_start: float = setting(Number("mm", gt=0), 0.025, doc="EDC tendon end, proximal to the MCP centre")
+    edc_width: float = setting(Number("mm", gt=0), 0.007, doc="EDC tendon width")
+    hood_proximal: float = setting(Number("mm", ge=0), 0.006, doc="hood (sagittal band) start, proximal to the MCP")
+    hood_distal: float = setting(Number("mm", gt=0), 0.012, doc="hood end, distal to the MCP")
+    hood_half_width: float = setting(Number("mm", gt=0), 0.013, doc="hood half width (arc from the midline)")
+    intrinsic_start: float = setting(Number("mm", gt=0), 0.018, doc="FPI/LUM tendon ends, proximal to the MCP")
+    intrinsic_width: float = setting(Number("mm", gt=0), 0.003, doc="FPI and LUM tendon widths")
+    intrinsic_offset: float = setting(Number("mm", gt=0), 0.0105, doc="arc of the FPI (ulnar) and LUM (radial) "
+                                      "tendon centre lines from the midline")
+    central_band_width: float = setting(Number("mm", gt=0), 0.005, doc="central band width")
+    lateral_band_width: float = setting(Number("mm", gt=0), 0.0025, doc="lateral band width")
+    lateral_band_offset: float = setting(Number("mm", gt=0), 0.0055, doc="arc of the lateral band centre lines at the PIP")
+    central_slip_length: float = setting(Number("mm", gt=0), 0.008, doc="central slip region length, ending at its insertion")
+    central_slip_insertion: float = setting(Number("mm", gt=0), 0.003, doc="central slip insertion, distal to the PIP")
+    terminal_slip_start: float = setting(Number("mm", gt=0), 0.010, doc="lateral bands have merged into the terminal "
+                                         "slip this far proximal to the DIP")
+    terminal_slip_width: float = setting(Number("mm", gt=0), 0.004, doc="terminal slip width")
+    terminal_slip_insertion: float = setting(Number("mm", gt=0), 0.002, doc="terminal slip insertion, distal to the DIP")
+    gap: float = setting(Number("mm", ge=0), 0.0003, doc="sheet offset from the bone surface at rest")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RegionConfig:
+    """Saint Venant-Kirchhoff material and thickness of one region."""
+
+    modulus: float = setting(Number("MPa", gt=0), doc="Young's modulus (tangent modulus, Table 1)")
+    poisson_ratio: float = setting(Number(ge=0, lt=0.5), 0.3, doc="Poisson ratio (assumed)")
+    thickness: float = setting(Number("mm", gt=0), 0.0008, doc="sheet thickness")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SpringGroupConfig:
+    """Tension-only springs from apparatus nodes to bone-fixed points (their rest positions)."""
+
+    enabled: bool = setting(Boolean(), True, doc="include this group")
+    stiffness: float = setting(Number("N_per_mm", gt=0), doc="total stiffness of the group, shared by its nodes")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ContactConfig:
+    enabled: bool = setting(Boolean(), True, doc="frictionless sliding contact on the bones")
+    penalty: float = setting(Number("N_per_mm", gt=0), 50.0e3, doc="penalty stiffness per contact node")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TendonConfig:
+    line_of_action: tuple = setting(Vector(3, normalise=True), doc="direction of the pull at the tendon end, "
+                                    "world (metacarpal) frame")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SolverConfig:
+    rotation_steps: int = setting(Number(integer=True, ge=1), 4, doc="initial steps of the posture ramp")
+    force_steps: int = setting(Number(integer=True, ge=1), 4, doc="initial steps of the tendon-force ramp")
+    max_cuts: int = setting(Number(integer=True, ge=0), 8, doc="step halvings allowed before failing")
+    max_iterations: int = setting(Number(integer=True, ge=1), 25, doc="Newton iterations per step")
+    tolerance: float = setting(Number(gt=0), 1e-8, doc="relative residual tolerance")
+    write_steps: bool = setting(Boolean(), False, doc="write a VTU per load step")
+
+
+@dataclass(frozen=True, kw_only=True)
+class FemConfig:
+    mesh: MeshConfig = setting(Nested(MeshConfig), factory=MeshConfig, doc="mesh resolution")
+    geometry: ApparatusGeometry = setting(Nested(ApparatusGeometry), factory=ApparatusGeometry,
+                                          doc="flat-pattern geometry of the apparatus")
+    regions: object = setting(Mapping(Nested(RegionConfig), keys=REGIONS), doc="materials by region")
+    springs: object = setting(Mapping(Nested(SpringGroupConfig), keys=SPRING_GROUPS), doc="spring groups")
+    contact: ContactConfig = setting(Nested(ContactConfig), factory=ContactConfig, doc="bone contact")
+    tendons: object = setting(Mapping(Nested(TendonConfig), keys=TENDONS), doc="tendon ends")
+    solver: SolverConfig = setting(Nested(SolverConfig), factory=SolverConfig, doc="load stepping and Newton")
+
+    def _check(self) -> Iterator[tuple]:
+        missing = [r for r in REGIONS if r not in self.regions]
+        if missing:
+            yield ("regions", list(self.regions), f"every region needs a material; missing {missing}",
+                   ", ".join(REGIONS))
