@@ -69,7 +69,7 @@ def simulate_forward(model: FingerModel, data: FingerData, q0: np.ndarray, drive
     def evaluate(t, y):
         q, v, a, lm = split(y)
         lmt, R = lengths_and_moment_arms(model, data, q)
-        dadt, dlm, f = muscle_dynamics(model, drives, t, a, lm, lmt, -R @ v)
+        dadt, dlm, f = muscle_dynamics(ms, drives, t, a, lm, lmt, -R @ v)
         tau = R.T @ f + passive_joint_torques(model, q, v)
         if external_torque is not None:
             tau = tau + external_torque(t, q, v)

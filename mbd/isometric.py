@@ -20,7 +20,8 @@ from scipy.integrate import solve_ivp
 from .drives import Drives, resolve_drives
 from .model import (FingerData, FingerModel, fingertip_jacobian, forward_kinematics, moment_arms,
                     mt_lengths, passive_joint_torques)
-from .muscle import (activation_derivative, equilibrium_fiber_length, fiber_velocity, muscle_force)
+from .muscle import (MuscleSet, activation_derivative, equilibrium_fiber_length, fiber_velocity,
+                     muscle_force, subset)
 
 __all__ = ["IsometricResult", "simulate_isometric", "static_fingertip_force", "sagittal",
            "muscle_dynamics"]
@@ -74,10 +75,9 @@ def sagittal(force_distal: np.ndarray) -> tuple[float, float]:
     return float(np.hypot(fx, fz)), float(np.degrees(np.arctan2(fz, fx)))
 
 
-def muscle_dynamics(model: FingerModel, drives: Drives, t: float, a: np.ndarray, lm: np.ndarray,
+def muscle_dynamics(ms: MuscleSet, drives: Drives, t: float, a: np.ndarray, lm: np.ndarray,
                     lmt: np.ndarray, vmt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(da/dt, dl_M/dt, tendon force) of all muscles; prescribed and idle muscles are masked."""
-    ms = model.muscles
+    """(da/dt, dl_M/dt, tendon force) of the muscles ``ms``; prescribed and idle ones are masked."""
     dadt = activation_derivative(ms, drives.excitation(t), a)
     compliant = ~ms.rigid_tendon
     dlm = np.zeros_like(lm)
@@ -90,28 +90,37 @@ def muscle_dynamics(model: FingerModel, drives: Drives, t: float, a: np.ndarray,
 
 
 def _integrate_fixed(model: FingerModel, drives: Drives, lmt: np.ndarray, duration: float):
-    ms = model.muscles
-    n = ms.n
+    """Muscle states at a fixed posture; only muscles that act with dynamics are integrated."""
+    full = model.muscles
     icfg = model.config.integrator
-    a0 = np.full(n, ms.minimum_activation)
-    lm0 = equilibrium_fiber_length(ms, a0, lmt)
-    zero = np.zeros(n)
-
-    def rhs(t, y):
-        dadt, dlm, _ = muscle_dynamics(model, drives, t, y[:n], y[n:], lmt, zero)
-        return np.concatenate([dadt, dlm])
-
     t_eval = np.arange(0.0, duration + 0.5 * icfg.output_interval, icfg.output_interval)
     t_eval = t_eval[t_eval <= duration]
+    act = np.full((len(t_eval), full.n), full.minimum_activation)
+    prescribed = np.array([drives.force(t) for t in t_eval])
+    forces = np.where(drives.acting & drives.prescribed, prescribed, 0.0)
+    idx = np.flatnonzero(drives.acting & ~drives.prescribed)
+    if idx.size == 0:
+        return t_eval, act, forces, 0
+    ms = subset(full, idx)
+    sub = Drives(acting=np.ones(idx.size, bool), prescribed=np.zeros(idx.size, bool),
+                 excitation=lambda s: drives.excitation(s)[idx], force=lambda s: np.zeros(idx.size),
+                 target_activation=drives.target_activation[idx])
+    n, lmt_s, zero = idx.size, lmt[idx], np.zeros(idx.size)
+    a0 = np.full(n, ms.minimum_activation)
+    lm0 = equilibrium_fiber_length(ms, a0, lmt_s)
+
+    def rhs(t, y):
+        dadt, dlm, _ = muscle_dynamics(ms, sub, t, y[:n], y[n:], lmt_s, zero)
+        return np.concatenate([dadt, dlm])
+
     sol = solve_ivp(rhs, (0.0, duration), np.concatenate([a0, lm0]), method=icfg.method,
                     rtol=icfg.rtol, atol=icfg.atol, max_step=icfg.max_step, t_eval=t_eval)
     if not sol.success:
         raise RuntimeError(f"muscle integration failed: {sol.message}")
-    act, lm = sol.y[:n].T, sol.y[n:].T
-    forces = muscle_force(ms, act, lm, lmt, zero)
-    prescribed = np.array([drives.force(t) for t in sol.t])
-    forces = np.where(drives.acting, np.where(drives.prescribed, prescribed, forces), 0.0)
-    return sol.t, act, forces, sol.nfev
+    a_s, lm_s = sol.y[:n].T, sol.y[n:].T
+    act[:, idx] = a_s
+    forces[:, idx] = muscle_force(ms, a_s, lm_s, lmt_s, zero)
+    return t_eval, act, forces, sol.nfev
 
 
 def simulate_isometric(model: FingerModel, data: FingerData, q: np.ndarray, drives_cfg: dict, *,

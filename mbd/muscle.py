@@ -18,7 +18,7 @@ force-velocity curve has zero slope at +-v_max, as OpenSim sets them.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import brentq
@@ -30,7 +30,7 @@ from .tabulated import Tabulated
 
 __all__ = ["MuscleSet", "build_muscle_set", "activation_derivative", "pennation",
            "fiber_velocity", "fiber_force_along_tendon", "tendon_force", "muscle_force",
-           "equilibrium_fiber_length", "activation_for_force", "rigid_fiber_length"]
+           "equilibrium_fiber_length", "activation_for_force", "rigid_fiber_length", "subset"]
 
 _MAX_PENNATION = np.arccos(0.1)  # OpenSim default maximum pennation angle
 
@@ -241,10 +241,14 @@ def activation_for_force(ms: MuscleSet, index: int, force: float, mt_length: flo
     return float(a)
 
 
-def _single(ms: MuscleSet, i: int) -> MuscleSet:
-    """The sub-set holding muscle ``i`` only (same curves and shared constants)."""
-    arrays = {k: getattr(ms, k)[i:i + 1] for k in (
+def subset(ms: MuscleSet, index) -> MuscleSet:
+    """The muscles ``index`` (int or index array) only, sharing the curves and constants."""
+    idx = np.atleast_1d(np.asarray(index))
+    arrays = {k: getattr(ms, k)[idx] for k in (
         "max_isometric_force", "optimal_fiber_length", "tendon_slack_length", "pennation_angle",
         "rigid_tendon", "thickness", "min_fiber_length")}
-    from dataclasses import replace
-    return replace(ms, names=(ms.names[i],), **arrays)
+    return replace(ms, names=tuple(ms.names[i] for i in idx), **arrays)
+
+
+def _single(ms: MuscleSet, i: int) -> MuscleSet:
+    return subset(ms, i)

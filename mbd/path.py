@@ -4,9 +4,11 @@ The length of a segment that wraps on a cylinder is the exact shortest path
 (straight tangent, helical arc, straight tangent): in the plane normal to the
 cylinder axis it is tangent-arc-tangent, and since a geodesic developed onto
 the plane is straight, the axial offset adds as ``sqrt(L_plane^2 + dz^2)``.
-A segment wraps only when its straight line would cut through the cylinder's
-circle in that plane; it then passes on the side given by ``side``, as an
-OpenSim ``WrapCylinder`` with a quadrant does. Moment arms are ``-dl/dq``.
+A segment wraps when its straight line would cut through the cylinder's
+circle in that plane, or would pass on the inactive half (both ends there, or
+the line passing the axis there); it then goes round the side given by
+``side``. These are the rules of an OpenSim ``WrapCylinder`` with a quadrant,
+checked against OpenSim 4.6 in the tests. Moment arms are ``-dl/dq``.
 """
 from __future__ import annotations
 
@@ -76,11 +78,19 @@ def wrapped_length(a: np.ndarray, b: np.ndarray, centre: np.ndarray, axis: np.nd
     if da <= radius or db <= radius:  # an end point inside the cylinder: no wrap (as OpenSim)
         return length, False, t_straight, t_straight
     d = pb - pa
-    t = np.clip(-(pa @ d) / max(d @ d, 1e-300), 0.0, 1.0)
-    if np.hypot(*(pa + t * d)) >= radius:
-        return length, False, t_straight, t_straight
+    dd = max(d @ d, 1e-300)
+    cuts = np.hypot(*(pa + np.clip(-(pa @ d) / dd, 0.0, 1.0) * d)) < radius
+    # OpenSim WrapCylinder with a quadrant: besides a cut, the path also wraps when both
+    # ends lie on the inactive half, or when they straddle it and the line passes the axis
+    # on the inactive half (the line cannot slip round the wrong side)
+    near = pa - (pa @ d) / dd * d
+    sa, sb = pa[0], pb[0]
+    if sa >= 0 or sb >= 0:
+        if not (cuts or ((sa < 0) != (sb < 0) and near[0] < 0)):
+            return length, False, t_straight, t_straight
     # tangent points for going round counter-clockwise (+1) or clockwise (-1) in (e1, e2);
-    # keep the sense whose arc midpoint lies on the +e1 (``side``) side
+    # keep the shorter arc whose midpoint is on the active (+e1, ``side``) half, else the
+    # arc whose midpoint points most along ``side``
     phi_a, phi_b = np.arctan2(pa[1], pa[0]), np.arctan2(pb[1], pb[0])
     beta_a, beta_b = np.arccos(radius / da), np.arccos(radius / db)
     best = None
@@ -89,8 +99,9 @@ def wrapped_length(a: np.ndarray, b: np.ndarray, centre: np.ndarray, axis: np.nd
         tb = phi_b - sense * beta_b
         arc = (sense * (tb - ta)) % (2 * np.pi)
         on_side = np.cos(ta + sense * 0.5 * arc)
-        if best is None or on_side > best[0]:
-            best = (on_side, arc, ta, tb)
+        key = (on_side > 0, -arc if on_side > 0 else on_side)
+        if best is None or key > best[0]:
+            best = (key, arc, ta, tb)
     _, arc, ta, tb = best
     la, lb = np.sqrt(da ** 2 - radius ** 2), np.sqrt(db ** 2 - radius ** 2)
     plane = la + radius * arc + lb

@@ -19,39 +19,53 @@ class Tabulated:
     def __init__(self, curve, n: int = 8001):
         lo, hi = curve.domain
         self.curve = curve
-        self.x = np.linspace(lo, hi, n)
-        self.h = self.x[1] - self.x[0]
-        self.y = np.asarray(curve.value(self.x), dtype=float)
-        self.dy = np.asarray(curve.derivative(self.x), dtype=float)
-        self.lo, self.hi = lo, hi
+        x = np.linspace(lo, hi, n)
+        h = x[1] - x[0]
+        y = np.asarray(curve.value(x), dtype=float)
+        dy = np.asarray(curve.derivative(x), dtype=float) * h
+        # per interval: y(s) = c0 + c1 s + c2 s^2 + c3 s^3, s in [0, 1]
+        c0, c1 = y[:-1], dy[:-1]
+        c2 = 3 * (y[1:] - y[:-1]) - 2 * dy[:-1] - dy[1:]
+        c3 = 2 * (y[:-1] - y[1:]) + dy[:-1] + dy[1:]
+        self._c = (c0, c1, c2, c3)
+        self._d = (c1 / h, 2 * c2 / h, 3 * c3 / h)
+        self.lo, self.hi, self._inv_h, self._n = lo, hi, 1.0 / h, n
+        self._y_end = (float(y[0]), float(y[-1]))
+        self._slope_end = (float(dy[0] / h), float(dy[-1] / h))
 
     def _locate(self, x: np.ndarray):
-        xc = np.clip(x, self.lo, self.hi)
-        i = np.minimum(((xc - self.lo) / self.h).astype(int), len(self.x) - 2)
-        s = (xc - self.x[i]) / self.h
-        return xc, i, s
+        t = (x - self.lo) * self._inv_h
+        i = np.clip(t.astype(np.intp), 0, self._n - 2)
+        return i, t - i
 
     def __call__(self, x):
         x = np.asarray(x, dtype=float)
-        xc, i, s = self._locate(x)
-        s2, s3 = s * s, s * s * s
-        y = ((2 * s3 - 3 * s2 + 1) * self.y[i] + (s3 - 2 * s2 + s) * self.h * self.dy[i]
-             + (-2 * s3 + 3 * s2) * self.y[i + 1] + (s3 - s2) * self.h * self.dy[i + 1])
-        # linear extrapolation with the end slopes outside the domain
-        y = np.where(x < self.lo, self.y[0] + self.dy[0] * (x - self.lo), y)
-        y = np.where(x > self.hi, self.y[-1] + self.dy[-1] * (x - self.hi), y)
+        i, s = self._locate(x)
+        c0, c1, c2, c3 = self._c
+        y = ((c3[i] * s + c2[i]) * s + c1[i]) * s + c0[i]
+        low, high = x < self.lo, x > self.hi
+        if low.any() or high.any():  # linear beyond the domain, with the end slopes
+            y = np.where(low, self._y_end[0] + self._slope_end[0] * (x - self.lo), y)
+            y = np.where(high, self._y_end[1] + self._slope_end[1] * (x - self.hi), y)
         return y
 
     value = __call__
 
     def derivative(self, x):
         x = np.asarray(x, dtype=float)
-        xc, i, s = self._locate(x)
-        s2 = s * s
-        d = ((6 * s2 - 6 * s) * self.y[i] + (3 * s2 - 4 * s + 1) * self.h * self.dy[i]
-             + (-6 * s2 + 6 * s) * self.y[i + 1] + (3 * s2 - 2 * s) * self.h * self.dy[i + 1]) / self.h
-        d = np.where(x < self.lo, self.dy[0], d)
-        return np.where(x > self.hi, self.dy[-1], d)
+        i, s = self._locate(x)
+        d1, d2, d3 = self._d
+        d = (d3[i] * s + d2[i]) * s + d1[i]
+        low, high = x < self.lo, x > self.hi
+        if low.any() or high.any():
+            d = np.where(low, self._slope_end[0], np.where(high, self._slope_end[1], d))
+        return d
+
+    @property
+    def domain(self):
+        return (self.lo, self.hi)
 
     def __getattr__(self, name):  # parameters of the wrapped curve (e.g. min_norm_active_fiber_length)
+        if name == "curve":
+            raise AttributeError(name)
         return getattr(self.curve, name)

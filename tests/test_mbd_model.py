@@ -13,7 +13,7 @@ from mbd.model import (build_finger, fingertip_jacobian, fingertip_position, len
                        moment_arms_fd, mt_lengths, new_data)
 from mbd.path import wrapped_length
 
-POSTURES = [np.radians(p) for p in ((0, 0, 0), (0, 45, 30), (30, 45, 15), (60, 90, 60), (-20, 5, -10))]
+POSTURES = [np.radians(p) for p in ((0, 0, 0), (0, 45, 30), (30, 45, 15), (60, 90, 60), (-20, 5, -10), (0, 100, 30))]
 
 
 def test_coordinates_are_the_free_joints(finger):

@@ -61,3 +61,17 @@ def test_forward_study_runs_and_extends_the_finger(tmp_path):
     assert s["converged"]
     assert s["final_posture_deg"]["pip"] < s["initial_posture_deg"]["pip"]
     assert (tmp_path / "trajectory.csv").exists() and (tmp_path / "joint_angles.png").exists()
+
+
+def test_export_osim_command_writes_the_model(tmp_path):
+    import subprocess
+    import sys
+    import xml.etree.ElementTree as ET
+    out = tmp_path / "finger.osim"
+    run = subprocess.run([sys.executable, "-m", "cosim.cli", "export-osim",
+                          os.path.join(CONFIGS, "mbd_isometric.yaml"), "-o", str(out)],
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    root = ET.parse(out).getroot()
+    muscles = root.findall(".//Millard2012EquilibriumMuscle")
+    assert {m.get("name") for m in muscles} == {"FDP", "FDS", "FDIm", "FDIL", "EDC", "EI", "FPI", "LUM"}
