@@ -24,7 +24,8 @@ import numpy as np
 
 from .schema import Boolean, Nested, Number, Vector, setting
 
-__all__ = ["Segment", "Joint", "Anatomy", "SEGMENTS", "JOINTS", "FLEXION_JOINTS", "posture_vector"]
+__all__ = ["Segment", "Joint", "Anatomy", "SEGMENTS", "JOINTS", "FLEXION_JOINTS", "posture_vector",
+           "segment_poses", "joint_axes", "rotation_about", "DISTAL_SEGMENTS"]
 
 #: The chain, proximal to distal: (joint name, parent segment, child segment).
 JOINTS: tuple[tuple[str, str, str], ...] = (
@@ -137,3 +138,49 @@ def posture_vector(anatomy: Anatomy, posture: dict[str, float]) -> np.ndarray:
     different angle than their lock.
     """
     return np.array([posture.get(j, 0.0) for j in anatomy.free_joints()])
+
+
+def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation matrix of ``angle`` [rad] about the unit ``axis`` (Rodrigues)."""
+    k = np.asarray(axis, dtype=float)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+
+
+def segment_poses(anatomy: Anatomy, posture: dict[str, float]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """World pose (R, p) of every segment frame for joint angles ``posture`` [rad].
+
+    The one forward-kinematics definition of the chain: the FE bones use it
+    directly and the Pinocchio model is tested against it. Locked joints sit at
+    their lock angle whatever ``posture`` says.
+    """
+    return _chain(anatomy, posture)[0]
+
+
+def joint_axes(anatomy: Anatomy, posture: dict[str, float]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """World (centre, unit axis) of every joint for joint angles ``posture`` [rad]."""
+    return _chain(anatomy, posture)[1]
+
+
+def _chain(anatomy: Anatomy, posture: dict[str, float]):
+    R, p = np.eye(3), np.zeros(3)
+    poses = {"metacarpal": (R.copy(), p.copy())}
+    axes = {}
+    for name, _, child in JOINTS:
+        joint = anatomy.joint(name)
+        angle = joint.locked_angle if joint.locked else posture.get(name, 0.0)
+        p = p + R @ anatomy.joint_centre(name)
+        axes[name] = (p.copy(), R @ np.array(joint.axis))
+        R = R @ rotation_about(np.array(joint.axis), angle)
+        if child in SEGMENTS:
+            poses[child] = (R.copy(), p.copy())
+    return poses, axes
+
+
+#: Segments moved by each joint (all segments distal to it).
+DISTAL_SEGMENTS: dict[str, tuple[str, ...]] = {
+    "mcp": ("proximal", "middle", "distal"),
+    "mcp_abduction": ("proximal", "middle", "distal"),
+    "pip": ("middle", "distal"),
+    "dip": ("distal",),
+}

@@ -155,3 +155,17 @@ def test_fingertip_jacobian_matches_finite_differences(finger, data):
     fd = np.column_stack([(fingertip_position(finger, data, q + h * e) - fingertip_position(finger, data, q - h * e))
                           / (2 * h) for e in np.eye(3)])
     assert J == pytest.approx(fd, abs=1e-8)
+
+
+def test_pinocchio_frames_equal_the_shared_anatomy_kinematics(finger, data, iso_config):
+    """FE bones (cosim.anatomy.segment_poses) and MBD bodies can never disagree on frames."""
+    from cosim.anatomy import segment_poses
+    for q in POSTURES:
+        posture = dict(zip(finger.joint_names, q))
+        poses = segment_poses(iso_config.anatomy, posture)
+        pin.framesForwardKinematics(finger.pin_model, data.pin_data, q)
+        for name, fid in finger.body_frames.items():
+            oMf = data.pin_data.oMf[fid]
+            R, p = poses[name]
+            assert oMf.rotation == pytest.approx(R, abs=1e-13)
+            assert oMf.translation == pytest.approx(p, abs=1e-13)

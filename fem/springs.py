@@ -1,0 +1,103 @@
+"""Tension-only springs from apparatus nodes to bone-fixed points (adhesions, capsule, insertions).
+
+A spring of stiffness k and rest length L0 stores k (l - L0)^2 / 2 when
+stretched (l > L0) and nothing otherwise. Each anchor is the bone-surface
+point under its node at the rest posture, so L0 is the initial gap and a
+spring only pulls when the node lifts off or slides away from its anchor.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cosim.anatomy import SEGMENTS, Anatomy
+
+__all__ = ["GROUP_BONE", "SpringSet", "build_springs", "SpringTerms", "spring_terms"]
+
+#: Bone each spring group attaches to (reference study, section 2.1 and Fig. 1b).
+GROUP_BONE = {
+    "radial_adhesion": "proximal",
+    "ulnar_adhesion": "proximal",
+    "joint_capsule": "middle",
+    "central_slip_insertion": "middle",
+    "terminal_slip_insertion": "distal",
+    "sagittal_band_anchor": "metacarpal",   # volar plate / deep transverse metacarpal ligament
+}
+
+
+@dataclass(frozen=True)
+class SpringSet:
+    groups: tuple[str, ...]     # group names, in config order
+    group: np.ndarray           # (S,) index into groups
+    node: np.ndarray            # (S,) apparatus node
+    bone: np.ndarray            # (S,) index into cosim.anatomy.SEGMENTS
+    anchor: np.ndarray          # (S, 3) anchor point in the bone frame
+    rest_length: np.ndarray     # (S,)
+    stiffness: np.ndarray       # (S,)
+
+    @property
+    def size(self) -> int:
+        return len(self.node)
+
+
+def build_springs(anatomy: Anatomy, springs_cfg: dict, node_sets: dict, rest_points: np.ndarray,
+                  rest_poses: dict) -> SpringSet:
+    """Springs of every enabled group; a group's stiffness is shared equally by its nodes."""
+    groups, group, node, bone, anchor, rest, stiff = [], [], [], [], [], [], []
+    for name, cfg in springs_cfg.items():
+        if not cfg.enabled:
+            continue
+        nodes = np.asarray(node_sets[name])
+        seg = GROUP_BONE[name]
+        R, p = rest_poses[seg]
+        y = (rest_points[nodes] - p) @ R
+        radial = y.copy()
+        radial[:, 0] = 0.0
+        r = np.linalg.norm(radial, axis=1)
+        surface = y.copy()
+        surface[:, 1:] *= (anatomy.segment(seg).bone_radius / np.maximum(r, 1e-12))[:, None]
+        gi = len(groups)
+        groups.append(name)
+        group += [gi] * len(nodes)
+        node += list(nodes)
+        bone += [SEGMENTS.index(seg)] * len(nodes)
+        anchor += list(surface)
+        rest += list(np.linalg.norm(y - surface, axis=1))
+        stiff += [cfg.stiffness / len(nodes)] * len(nodes)
+    return SpringSet(groups=tuple(groups), group=np.array(group, int), node=np.array(node, int),
+                     bone=np.array(bone, int), anchor=np.array(anchor, float).reshape(-1, 3),
+                     rest_length=np.array(rest, float), stiffness=np.array(stiff, float))
+
+
+@dataclass
+class SpringTerms:
+    energy: float
+    force: np.ndarray       # (S, 3) force on each spring's node
+    hessian: np.ndarray     # (S, 3, 3)
+    anchor_world: np.ndarray
+    tension: np.ndarray     # (S,) spring forces [N], >= 0
+
+
+def spring_terms(x_nodes: np.ndarray, poses: dict, springs: SpringSet) -> SpringTerms:
+    """Energy, node forces and Hessian blocks of all springs for node positions ``x_nodes`` (S, 3)."""
+    S = springs.size
+    anchor = np.empty((S, 3))
+    for b, seg in enumerate(SEGMENTS):
+        sel = springs.bone == b
+        if np.any(sel):
+            R, p = poses[seg]
+            anchor[sel] = springs.anchor[sel] @ R.T + p
+    d = x_nodes - anchor
+    length = np.linalg.norm(d, axis=1)
+    stretch = length - springs.rest_length
+    on = stretch > -1e-14  # at rest (stretch 0) a spring already resists lift-off
+    e = d / np.maximum(length, 1e-15)[:, None]
+    k = springs.stiffness * on
+    tension = k * stretch
+    force = -tension[:, None] * e
+    ratio = np.where(on, springs.rest_length / np.maximum(length, 1e-15), 0.0)
+    ee = e[:, :, None] * e[:, None, :]
+    hess = k[:, None, None] * ((1 - ratio)[:, None, None] * np.eye(3) + ratio[:, None, None] * ee)
+    return SpringTerms(energy=0.5 * float(np.sum(k * stretch ** 2)), force=force, hessian=hess,
+                       anchor_world=anchor, tension=tension)

@@ -1,0 +1,83 @@
+"""Contact and springs: tension-only behaviour, exact derivatives, contact pressure on a cylinder."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim.anatomy import segment_poses
+from fem.contact import Capsule, contact_terms
+from fem.springs import SpringSet, spring_terms
+
+
+def _poses(anatomy, q=(0.0, 0.0, 0.0)):
+    return segment_poses(anatomy, dict(zip(("mcp", "pip", "dip"), q)))
+
+
+def _one_spring(rest=0.001, k=100.0):
+    return SpringSet(groups=("g",), group=np.array([0]), node=np.array([0]), bone=np.array([1]),
+                     anchor=np.array([[0.01, 0.0, 0.004]]), rest_length=np.array([rest]),
+                     stiffness=np.array([k]))
+
+
+def test_tension_only_spring_carries_nothing_in_compression(iso_config):
+    poses = _poses(iso_config.anatomy)
+    s = _one_spring()
+    R, p = poses["proximal"]
+    anchor = R @ s.anchor[0] + p
+    pulled = spring_terms((anchor + [0, 0, 0.0015])[None], poses, s)
+    pushed = spring_terms((anchor + [0, 0, 0.0005])[None], poses, s)
+    assert pulled.tension[0] == pytest.approx(100.0 * 0.0005)
+    assert pulled.force[0] == pytest.approx([0, 0, -0.05])
+    assert pushed.tension[0] == 0.0 and pushed.energy == 0.0 and not pushed.force.any()
+
+
+def test_spring_derivatives_are_exact(iso_config):
+    poses = _poses(iso_config.anatomy, (0.2, 0.5, 0.1))
+    s = _one_spring()
+    R, p = poses["proximal"]
+    x = R @ s.anchor[0] + p + np.array([0.0004, -0.0007, 0.0011])
+    t = spring_terms(x[None], poses, s)
+    h = 1e-9
+    for i in range(3):
+        dx = np.zeros(3)
+        dx[i] = h
+        e_plus = spring_terms((x + dx)[None], poses, s)
+        e_minus = spring_terms((x - dx)[None], poses, s)
+        assert -(e_plus.energy - e_minus.energy) / (2 * h) == pytest.approx(t.force[0, i], rel=1e-6)
+        fd = -(e_plus.force[0] - e_minus.force[0]) / (2 * h)
+        assert fd == pytest.approx(t.hessian[0][:, i], rel=1e-5, abs=1e-6)
+
+
+def test_contact_derivatives_are_exact(iso_config):
+    a = iso_config.anatomy
+    poses = _poses(a, (0.3, 0.6, 0.2))
+    caps = (Capsule("proximal", a.proximal.length, 0.004),)
+    R, p = poses["proximal"]
+    rng = np.random.default_rng(0)
+    for local in ([0.02, 0.001, 0.0035], [-0.001, 0.0, 0.0038], [0.044, 0.002, 0.003]):
+        x = R @ np.array(local) + p
+        t = contact_terms(x[None], poses, caps, 5e4)
+        assert t.energy > 0
+        h = 1e-9
+        for i in range(3):
+            dx = np.zeros(3)
+            dx[i] = h
+            ep, em = (contact_terms((x + s * dx)[None], poses, caps, 5e4) for s in (1, -1))
+            assert -(ep.energy - em.energy) / (2 * h) == pytest.approx(t.force[0, i], rel=1e-5, abs=1e-9)
+            fd = -(ep.force[0] - em.force[0]) / (2 * h)
+            assert fd == pytest.approx(t.hessian[0][:, i], rel=1e-4, abs=1e-2)
+    far = contact_terms(np.array([[0.0, 0.0, 0.05]]), poses, caps, 5e4)
+    assert far.energy == 0.0 and far.max_penetration == 0.0
+    assert rng is not None
+
+
+def test_contact_pushes_out_along_the_normal(iso_config):
+    a = iso_config.anatomy
+    poses = _poses(a)
+    caps = (Capsule("proximal", a.proximal.length, 0.004),)
+    R, p = poses["proximal"]
+    x = R @ np.array([0.02, 0.0, 0.0039]) + p
+    t = contact_terms(x[None], poses, caps, 5e4)
+    assert t.force[0] == pytest.approx([0, 0, 5e4 * 1e-4])
+    assert t.bone_force["proximal"][0] == pytest.approx(-t.force[0])
+    assert t.max_penetration == pytest.approx(1e-4)
