@@ -219,14 +219,15 @@ fem:
     terminal_slip: {modulus_MPa: 89.67, poisson_ratio: 0.3, thickness_mm: 0.7}
   # Tension-only springs (group totals). Stiffnesses assumed: adhesions and the joint
   # capsule compliant compared with the bands (Garcia-Elias et al. 1991: ~275 N/mm for
-  # band segments, ~40 N/mm for intercrossing fibres), insertions stiff.
+  # band segments, ~40 N/mm for intercrossing fibres), insertions stiff and bonded
+  # (anchor: node), adhesions and capsule pulling on lift-off or sliding (anchor: surface).
   springs:
     radial_adhesion: {stiffness_N_per_mm: 5.0}
     ulnar_adhesion: {stiffness_N_per_mm: 5.0}
     joint_capsule: {stiffness_N_per_mm: 10.0}
-    central_slip_insertion: {stiffness_N_per_mm: 500.0}
-    terminal_slip_insertion: {stiffness_N_per_mm: 500.0}
-    sagittal_band_anchor: {stiffness_N_per_mm: 20.0}
+    central_slip_insertion: {stiffness_N_per_mm: 500.0, anchor: node}
+    terminal_slip_insertion: {stiffness_N_per_mm: 500.0, anchor: node}
+    sagittal_band_anchor: {stiffness_N_per_mm: 20.0, anchor: node}
   tendons:
     EDC: {line_of_action: [-1.0, 0.0, 0.0]}
     FPI: {line_of_action: [-1.0, -0.1, -0.3]}

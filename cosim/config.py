@@ -68,6 +68,10 @@ def _cross_checks(cfg: Config):
                            ", ".join(muscles))
             if len({c.name for c in cases}) != len(cases):
                 yield ("study.cases", [c.name for c in cases], "case names must be unique", "")
+    for i, named in enumerate(getattr(study, "postures", ()) or ()):
+        postures.append((f"study.postures[{i}].posture_deg", named.posture))
+    if hasattr(study, "tendon_forces") and cfg.fem is None:
+        yield ("fem", None, "this study needs the fem section (extend configs/finger.yaml)", "section FemConfig")
     if hasattr(study, "initial_posture"):
         postures.append(("study.initial_posture_deg", study.initial_posture))
         drives.append(("study.muscles", study.muscles))

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 from typing import Iterator
 
 from .anatomy import JOINTS
-from .schema import Boolean, Mapping, Nested, Number, Sequence, Table, Text, setting
+from .schema import Boolean, FilePath, Mapping, Nested, Number, Sequence, Table, Text, setting
 
 __all__ = ["MuscleDrive", "IsometricCase", "IsometricStudy", "ForwardStudy", "STUDY_TYPES"]
 
@@ -85,4 +85,29 @@ class ForwardStudy:
     name: str = setting(Text(), "forward", doc="run name")
 
 
-STUDY_TYPES: dict[str, type] = {"mbd_isometric": IsometricStudy, "mbd_forward": ForwardStudy}
+@dataclass(frozen=True, kw_only=True)
+class NamedPosture:
+    name: str = setting(Text(), doc="posture name (used in outputs)")
+    posture: object = setting(Mapping(Number("deg"), keys=_JOINT_NAMES), doc="joint angles; missing joints at 0")
+
+
+@dataclass(frozen=True, kw_only=True)
+class FeStrainStudy:
+    """FE apparatus alone: prescribed postures, tendon forces; slip strains and joint moments."""
+
+    postures: tuple = setting(Sequence(Nested(NamedPosture), min_len=1), doc="postures to solve")
+    tendon_forces: object = setting(Mapping(Number("N", ge=0), keys=("EDC", "FPI", "LUM")),
+                                    doc="tendon forces at the tendon ends (EI acts through EDC)")
+    reference_file: str | None = setting(FilePath(), None, optional=True,
+                                         doc="published strain dataset; null uses the packaged "
+                                         "cosim/data/jadelis2023_strain.yaml")
+    measured_file: str | None = setting(FilePath(), None, optional=True,
+                                        doc="your measured strains: CSV or YAML with posture, CS_mean, "
+                                        "CS_sd, TS_mean, TS_sd (percent)")
+    write_fields: bool = setting(Boolean(), True, doc="write VTU fields per posture")
+    on_nonconvergence: str = setting(Text(("raise", "record")), "record",
+                                     doc="stop the run, or record the posture as failed and go on")
+
+
+STUDY_TYPES: dict[str, type] = {"mbd_isometric": IsometricStudy, "mbd_forward": ForwardStudy,
+                                "fe_strain": FeStrainStudy}

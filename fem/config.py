@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Iterator
 
-from cosim.schema import Boolean, Mapping, Nested, Number, Vector, setting
+from cosim.schema import Boolean, Mapping, Nested, Number, Text, Vector, setting
 
 __all__ = ["REGIONS", "SPRING_GROUPS", "TENDONS", "MeshConfig", "ApparatusGeometry", "RegionConfig",
            "SpringGroupConfig", "ContactConfig", "TendonConfig", "SolverConfig", "FemConfig"]
@@ -73,6 +73,9 @@ class SpringGroupConfig:
 
     enabled: bool = setting(Boolean(), True, doc="include this group")
     stiffness: float = setting(Number("N_per_mm", gt=0), doc="total stiffness of the group, shared by its nodes")
+    anchor: str = setting(Text(("surface", "node")), "surface", doc="surface: anchored on the bone surface "
+                          "under the node, rest length = the initial gap (pulls on lift-off or sliding); "
+                          "node: anchored at the node's rest position, rest length 0 (a bonded insertion)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -85,6 +88,9 @@ class ContactConfig:
 class TendonConfig:
     line_of_action: tuple = setting(Vector(3, normalise=True), doc="direction of the pull at the tendon end, "
                                     "world (metacarpal) frame")
+    guide_stiffness: float = setting(Number("N_per_mm", ge=0), 500.0, doc="stiffness (total) that keeps the "
+                                     "tendon end on its line of action, as its sheath does; it acts only "
+                                     "across the line, so the applied tendon force is unchanged")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -93,7 +99,8 @@ class SolverConfig:
     force_steps: int = setting(Number(integer=True, ge=1), 4, doc="initial steps of the tendon-force ramp")
     max_cuts: int = setting(Number(integer=True, ge=0), 8, doc="step halvings allowed before failing")
     max_iterations: int = setting(Number(integer=True, ge=1), 25, doc="Newton iterations per step")
-    tolerance: float = setting(Number(gt=0), 1e-8, doc="relative residual tolerance")
+    tolerance: float = setting(Number(gt=0), 1e-6, doc="residual tolerance relative to the larger of the "
+                               "applied tendon load and 1 N")
     write_steps: bool = setting(Boolean(), False, doc="write a VTU per load step")
 
 

@@ -1,9 +1,12 @@
 """Tension-only springs from apparatus nodes to bone-fixed points (adhesions, capsule, insertions).
 
 A spring of stiffness k and rest length L0 stores k (l - L0)^2 / 2 when
-stretched (l > L0) and nothing otherwise. Each anchor is the bone-surface
-point under its node at the rest posture, so L0 is the initial gap and a
-spring only pulls when the node lifts off or slides away from its anchor.
+stretched (l > L0) and nothing otherwise. A ``surface`` anchor is the
+bone-surface point under its node at the rest posture, so L0 is the initial
+gap and the spring only pulls when the node lifts off or slides away (its
+stiffness to sliding starts at zero and grows with the slide). A ``node``
+anchor sits at the node's rest position (L0 = 0): a bonded insertion, stiff
+in every direction from the start.
 """
 from __future__ import annotations
 
@@ -56,7 +59,8 @@ def build_springs(anatomy: Anatomy, springs_cfg: dict, node_sets: dict, rest_poi
         radial[:, 0] = 0.0
         r = np.linalg.norm(radial, axis=1)
         surface = y.copy()
-        surface[:, 1:] *= (anatomy.segment(seg).bone_radius / np.maximum(r, 1e-12))[:, None]
+        if cfg.anchor == "surface":
+            surface[:, 1:] *= (anatomy.segment(seg).bone_radius / np.maximum(r, 1e-12))[:, None]
         gi = len(groups)
         groups.append(name)
         group += [gi] * len(nodes)

@@ -16,6 +16,8 @@ def runner_for(kind: str) -> Callable:
         from .mbd_isometric import run
     elif kind == "mbd_forward":
         from .mbd_forward import run
+    elif kind == "fe_strain":
+        from .fe_strain import run
     else:  # the schema only lets registered types through
         raise KeyError(kind)
     return run

@@ -44,3 +44,36 @@ def plot_sagittal_forces(path: str, forces_distal: dict, *, title: str = "",
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_slip_strains(path: str, cases: list[dict], published: dict, measured: dict) -> None:
+    """Central- and terminal-slip strains per posture (cf. Fig. 3 of seed 001).
+
+    Bars: ours; shaded band: the published simulated range across modulus
+    variations; black error bars: a user's measured mean +- SD when given.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=False)
+    names = [c["name"].replace("posture_", "") for c in cases]
+    x = np.arange(len(cases))
+    for ax, key, colour in zip(axes, ("CS", "TS"), ("0.35", "0.65")):
+        values = [c.get("strain_percent", {}).get(key, np.nan) for c in cases]
+        ax.bar(x, values, color=colour, width=0.6, label="this model")
+        if key in published and published[key]:
+            lo, hi = published[key]
+            ax.axhspan(lo, hi, color="tab:blue", alpha=0.12, label="published simulated range")
+        if measured:
+            m = [measured.get(c["name"], {}).get(key, (np.nan, np.nan)) for c in cases]
+            ax.errorbar(x + 0.25, [v[0] for v in m], yerr=[v[1] for v in m], fmt="o", color="k",
+                        ms=3, capsize=3, label="measured (mean +- SD)")
+        ax.set_xticks(x, names)
+        ax.set_xlabel("posture (Table 2)")
+        ax.set_ylabel(f"{key} strain [%]")
+        ax.set_title({"CS": "central slip", "TS": "terminal slip"}[key])
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

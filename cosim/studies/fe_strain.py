@@ -1,0 +1,103 @@
+"""Study ``fe_strain``: the FE apparatus in prescribed postures under tendon force (seed 001, 2.2).
+
+Per posture: ramp the joints from rest, then the tendon forces; report the
+slip strains of Eq. 1, the joint moments (loaded and unloaded), spring-group
+forces, contact and convergence. Each posture's record is written as soon as
+it is solved, so an interrupted run keeps what it finished.
+"""
+from __future__ import annotations
+
+import logging
+import os
+
+import numpy as np
+
+from fem.model import build_fe_model
+from fem.outputs import region_strains, slip_strains, state_report, write_fields
+from fem.solve import solve_posture
+from ..datasets import load_measured_strains, load_published
+from ..errors import ConvergenceError
+from ..results import write_csv, write_json
+
+__all__ = ["run", "posture_record"]
+
+log = logging.getLogger(__name__)
+
+
+def posture_record(model, sol, name: str) -> dict:
+    """The public per-posture record of summary.json."""
+    rec = {"name": name,
+           "posture_deg": {j: round(float(np.degrees(a)), 9) for j, a in sol.posture.items()},
+           "converged": sol.converged, "newton_iterations": sol.newton_iterations,
+           "message": sol.message}
+    if not sol.converged:
+        return rec
+    strains = slip_strains(model, sol)
+    loaded = state_report(model, sol.u_loaded, sol.posture, sol.tendon_forces)
+    unloaded = state_report(model, sol.u_unloaded, sol.posture, {})
+    rec.update({
+        "strain_percent": {k: 100.0 * v for k, v in strains.items()},
+        "joint_moments_Nm": loaded["joint_moments_Nm"],
+        "passive_joint_moments_Nm": unloaded["joint_moments_Nm"],
+        "spring_forces_N": {g: v["total_tension_N"] for g, v in loaded["spring_groups"].items()},
+        "spring_groups": loaded["spring_groups"],
+        "contact": loaded["contact"],
+        "max_penetration_mm": 1e3 * loaded["max_penetration_m"],
+        "region_strains": region_strains(model, sol.u_loaded),
+        "steps": len(sol.steps),
+    })
+    return rec
+
+
+def run(cfg, out_dir: str, progress=None) -> dict:
+    study = cfg.study
+    model = build_fe_model(cfg.anatomy, cfg.fem)
+    reference = load_published("jadelis2023_strain", study.reference_file)
+    measured = load_measured_strains(study.measured_file) if study.measured_file else {}
+    forces = dict(study.tendon_forces)
+    cases = []
+    for i, named in enumerate(study.postures):
+        sol = solve_posture(model, dict(named.posture), forces)
+        rec = posture_record(model, sol, named.name)
+        if named.name in measured:
+            rec["measured_percent"] = {k: {"mean": m, "sd": s} for k, (m, s) in measured[named.name].items()}
+        write_json(os.path.join(out_dir, "cases", f"{named.name}.json"), rec)
+        if study.write_fields:
+            write_fields(model, sol, os.path.join(out_dir, "fields"), named.name)
+        cases.append(rec)
+        if progress:
+            progress(i + 1, len(study.postures), named.name)
+        if not sol.converged:
+            log.error("posture %s: %s", named.name, sol.message)
+            if study.on_nonconvergence == "raise":
+                raise ConvergenceError(f"posture {named.name}: {sol.message}")
+    ok = [c for c in cases if c["converged"]]
+    _write_table(os.path.join(out_dir, "strains.csv"), cases)
+    published = reference.get("simulated_range_percent", {})
+    comparison = {}
+    for key in ("CS", "TS"):
+        values = [c["strain_percent"][key] for c in ok]
+        if values:
+            comparison[key] = {"ours_min": min(values), "ours_max": max(values),
+                               "published_range": published.get(key)}
+    from .plots import plot_slip_strains
+    plot_slip_strains(os.path.join(out_dir, "slip_strains.png"), cases, published, measured)
+    return {"study": "fe_strain", "cases": cases, "all_converged": len(ok) == len(cases),
+            "n_elements": int(model.mesh.hexes.shape[0]), "n_nodes": int(model.mesh.points.shape[0]),
+            "strain_range_vs_published": comparison,
+            "published": {"source": reference.get("source"), "trend": reference.get("trend"),
+                          "measured_note": reference.get("measured")}}
+
+
+def _write_table(path: str, cases: list[dict]) -> None:
+    header = ["posture", "mcp_deg", "pip_deg", "dip_deg", "converged", "newton_iterations", "CS_percent",
+              "TS_percent", "M_mcp_Nm", "M_pip_Nm", "M_dip_Nm", "max_penetration_mm"]
+    rows = []
+    for c in cases:
+        p = c["posture_deg"]
+        s = c.get("strain_percent", {})
+        m = c.get("joint_moments_Nm", {})
+        rows.append([c["name"], p.get("mcp", 0), p.get("pip", 0), p.get("dip", 0), c["converged"],
+                     c["newton_iterations"], s.get("CS", ""), s.get("TS", ""), m.get("mcp", ""),
+                     m.get("pip", ""), m.get("dip", ""), c.get("max_penetration_mm", "")])
+    write_csv(path, header, rows)

@@ -1,0 +1,117 @@
+"""Results of an FE solve as data: strains, slip strains (Eq. 1), spring and contact forces, fields.
+
+All functions are pure: (model, solution) in, numbers or files out.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from cosim.anatomy import segment_poses
+from .config import REGIONS
+from .forms import element_green_lagrange
+from .model import FEModel, joint_moments, node_positions, potential, tendon_load_vector
+from .solve import FESolution
+
+__all__ = ["slip_strains", "region_strains", "state_report", "write_fields", "principal_strains"]
+
+
+def _span(model: FEModel, u: np.ndarray, a: str, b: str) -> float:
+    x = node_positions(model, u)
+    na, nb = model.mesh.node_sets[a][0], model.mesh.node_sets[b][0]
+    return float(np.linalg.norm(x[nb] - x[na]))
+
+
+def slip_strains(model: FEModel, sol: FESolution) -> dict[str, float]:
+    """Relative longitudinal slip strains [-] of Eq. 1 of seed 001: (l_f - l_o) / l_o.
+
+    l is the distance between the proximal and distal nodes spanning the slip, loaded
+    (l_f) and unloaded (l_o) in the same posture.
+    """
+    out = {}
+    for key, (a, b) in {"CS": ("cs_proximal", "cs_distal"), "TS": ("ts_proximal", "ts_distal")}.items():
+        lo, lf = _span(model, sol.u_unloaded, a, b), _span(model, sol.u_loaded, a, b)
+        out[key] = (lf - lo) / lo
+    return out
+
+
+def principal_strains(model: FEModel, u: np.ndarray) -> np.ndarray:
+    """Largest principal Green-Lagrange strain per element (element average) [-]."""
+    E = element_green_lagrange(model.basis, u)
+    return np.linalg.eigvalsh(E)[:, -1]
+
+
+def region_strains(model: FEModel, u: np.ndarray) -> dict[str, dict[str, float]]:
+    """Mean and maximum of the largest principal Green-Lagrange strain per region."""
+    e1 = principal_strains(model, u)
+    out = {}
+    for r, name in enumerate(REGIONS):
+        sel = model.mesh.region == r
+        if np.any(sel):
+            out[name] = {"mean": float(e1[sel].mean()), "max": float(e1[sel].max())}
+    return out
+
+
+def state_report(model: FEModel, u: np.ndarray, posture: dict, tendon_forces: dict) -> dict:
+    """Joint moments, spring-group forces, contact resultants and penetration of one state."""
+    load = tendon_load_vector(model, tendon_forces)
+    pot = potential(model, u, posture, load)
+    moments = joint_moments(model, pot, u, posture)
+    s = model.springs
+    groups = {}
+    for gi, name in enumerate(s.groups):
+        sel = s.group == gi
+        groups[name] = {"total_tension_N": float(pot.springs.tension[sel].sum()),
+                        "resultant_N": (-pot.springs.force[sel]).sum(axis=0).tolist(),
+                        "max_tension_N": float(pot.springs.tension[sel].max(initial=0.0))}
+    contact = {}
+    if pot.contact is not None:
+        for seg, f in pot.contact.bone_force.items():
+            total = f.sum(axis=0)
+            contact[seg] = {"resultant_N": total.tolist(), "magnitude_N": float(np.linalg.norm(total))}
+    free = np.linalg.norm(pot.residual)
+    return {"joint_moments_Nm": moments, "spring_groups": groups, "contact": contact,
+            "max_penetration_m": pot.contact.max_penetration if pot.contact else 0.0,
+            "residual_norm_N": float(free), "energy_J": pot.energy, "energy_parts_J": pot.parts}
+
+
+def write_fields(model: FEModel, sol: FESolution, folder: str, name: str) -> list[str]:
+    """VTU files of the unloaded and loaded states (and of each step when recorded) + a .pvd index."""
+    import meshio
+    os.makedirs(folder, exist_ok=True)
+    states = [("unloaded", sol.u_unloaded), ("loaded", sol.u_loaded)]
+    states += [(f"step{k:03d}_{phase}_{frac:.3f}", u) for k, (phase, frac, u) in enumerate(sol.snapshots)]
+    written = []
+    for label, u in states:
+        path = os.path.join(folder, f"{name}_{label}.vtu")
+        mesh = meshio.Mesh(model.mesh.points, [("hexahedron", model.mesh.hexes)],
+                           point_data={"displacement_m": u[model.dofs]},
+                           cell_data={"region": [model.mesh.region.astype(np.int32)],
+                                      "max_principal_green_lagrange": [principal_strains(model, u)]})
+        mesh.write(path)
+        written.append(path)
+    _write_bones(model, sol.posture, os.path.join(folder, f"{name}_bones.vtu"))
+    pvd = os.path.join(folder, f"{name}.pvd")
+    with open(pvd, "w", encoding="utf-8") as fh:
+        fh.write('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n<Collection>\n')
+        for k, path in enumerate(written):
+            fh.write(f'  <DataSet timestep="{k}" file="{os.path.basename(path)}"/>\n')
+        fh.write("</Collection>\n</VTKFile>\n")
+    return written + [pvd]
+
+
+def _write_bones(model: FEModel, posture: dict, path: str, n: int = 24) -> None:
+    """Bone capsules (as cylinders) in the posture, for viewing beside the apparatus."""
+    import meshio
+    poses = segment_poses(model.anatomy, posture)
+    points, quads = [], []
+    for cap in model.capsules:
+        R, p = poses[cap.segment]
+        base = len(points)
+        for x in (0.0, cap.length):
+            for k in range(n):
+                a = 2 * np.pi * k / n
+                points.append(R @ np.array([x, cap.radius * np.sin(a), cap.radius * np.cos(a)]) + p)
+        quads += [[base + k, base + (k + 1) % n, base + n + (k + 1) % n, base + n + k] for k in range(n)]
+    meshio.Mesh(np.array(points), [("quad", np.array(quads))]).write(path)

@@ -1,0 +1,228 @@
+"""Hexahedral solid-shell mesh of the extensor apparatus (meshes.apparatus)."""
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import meshio
+import numpy as np
+import pytest
+import skfem
+
+from fem.config import REGIONS, SPRING_GROUPS
+from meshes.apparatus import (BLEND, ApparatusMesh, bone_surface_radius, build_apparatus_mesh, landmarks,
+                              pattern_polygons, write_pattern_msh)
+
+COARSE = 0.003
+
+
+def with_mesh(fem, **mesh):
+    return dataclasses.replace(fem, mesh=dataclasses.replace(fem.mesh, **mesh))
+
+
+def with_geometry(fem, **geometry):
+    return dataclasses.replace(fem, geometry=dataclasses.replace(fem.geometry, **geometry))
+
+
+@pytest.fixture(scope="module")
+def built(iso_config):
+    start = time.perf_counter()
+    mesh = build_apparatus_mesh(iso_config.anatomy, iso_config.fem)
+    return mesh, time.perf_counter() - start
+
+
+@pytest.fixture(scope="module")
+def default(built):
+    return built[0]
+
+
+@pytest.fixture(scope="module", params=["default", "coarse", "coarse_3_layers"])
+def any_mesh(request, iso_config, default):
+    if request.param == "default":
+        return iso_config.fem, default
+    fem = with_mesh(iso_config.fem, size=COARSE, layers=3 if "layers" in request.param else 1)
+    return fem, build_apparatus_mesh(iso_config.anatomy, fem)
+
+
+def skfem_basis(mesh: ApparatusMesh):
+    return skfem.Basis(skfem.MeshHex(mesh.points.T, mesh.hexes.T), skfem.ElementHex1())
+
+
+def bottom_faces(mesh: ApparatusMesh):
+    """Flat-pattern area, region and centroid x of each bone-side hex face (the 2D quads)."""
+    first = mesh.layer[mesh.hexes].min(axis=1) == 0
+    p = mesh.pattern[mesh.hexes[first][:, [7, 4, 1, 5]]]  # reference (0,0,0) (1,0,0) (1,1,0) (0,1,0)
+    x, s = p[..., 0], p[..., 1]
+    area = 0.5 * np.sum(x * np.roll(s, -1, 1) - np.roll(x, -1, 1) * s, axis=1)
+    return area, mesh.region[first], x.mean(axis=1)
+
+
+def shoelace(poly):
+    x, s = poly[:, 0], poly[:, 1]
+    return 0.5 * np.sum(x * np.roll(s, -1) - np.roll(x, -1) * s)
+
+
+def test_default_builds_fast_with_consistent_shapes(built, iso_config):
+    mesh, seconds = built
+    assert seconds < 1.5
+    n, e = len(mesh.points), len(mesh.hexes)
+    assert mesh.points.shape == (n, 3) and mesh.hexes.shape == (e, 8) and mesh.region.shape == (e,)
+    assert mesh.pattern.shape == (n, 2) and mesh.layer.shape == (n,)
+    assert set(np.unique(mesh.layer)) == set(range(iso_config.fem.mesh.layers + 1))
+    assert mesh.hexes.min() == 0 and mesh.hexes.max() == n - 1
+    assert not mesh.points.flags.writeable
+
+
+def test_all_regions_present(any_mesh):
+    _, mesh = any_mesh
+    assert set(np.unique(mesh.region)) == set(range(len(REGIONS)))
+
+
+def test_positive_jacobian_everywhere(any_mesh):
+    _, mesh = any_mesh
+    basis = skfem_basis(mesh)
+    assert basis.mapping.detDF(basis.X).min() > 0
+
+
+def test_volume_is_area_times_thickness(any_mesh, iso_config):
+    fem, mesh = any_mesh
+    volume = skfem_basis(mesh).dx.sum()
+    area, region, x = bottom_faces(mesh)
+    t = np.array([fem.regions[r].thickness for r in REGIONS])[region]
+    flat = np.sum(area * t)
+    # the pattern is the inner surface: a shell of thickness t over radius rho has (1 + t / 2 rho) more
+    rho = bone_surface_radius(iso_config.anatomy, x)[0] + fem.geometry.gap
+    assert volume == pytest.approx(np.sum(area * t * (1 + t / (2 * rho))), rel=0.03)
+    assert 1.0 < volume / flat < 1.15
+
+
+def test_pattern_areas_match_the_geometry(default, iso_config):
+    g = iso_config.fem.geometry
+    area, region, _ = bottom_faces(default)
+    assert area.min() > 0
+    polygons = pattern_polygons(iso_config.anatomy, g)
+    by_region = {name: area[region == i].sum() for i, name in enumerate(REGIONS)}
+    for name in ("central_band", "sagittal_band", "central_slip", "terminal_slip"):
+        assert by_region[name] == pytest.approx(sum(shoelace(p) for p in polygons[name]), rel=1e-6), name
+    # hood: full width up to the MCP, tapering to the lateral bands' outer edges at its distal end
+    outer = g.lateral_band_offset + g.lateral_band_width / 2
+    assert by_region["sagittal_band"] == pytest.approx(
+        2 * g.hood_half_width * g.hood_proximal + (g.hood_half_width + outer) * g.hood_distal)
+    # lateral bands: two tendons, two bands, minus the triangle where the bands overlap before the TS
+    lm, w = landmarks(iso_config.anatomy, g), g.lateral_band_width / 2
+    inner_pip, inner_ts = g.lateral_band_offset - w, g.terminal_slip_width / 2 - 2 * w
+    x_meet = lm["pip"] + (lm["ts_start"] - lm["pip"]) * inner_pip / (inner_pip - inner_ts)
+    overlap = (lm["ts_start"] - x_meet) * abs(inner_ts)
+    expected = sum(shoelace(p) for p in polygons["lateral_bands"]) - overlap
+    assert by_region["lateral_bands"] == pytest.approx(expected, rel=1e-6)
+
+
+def test_pattern_is_mirror_symmetric(default):
+    key = lambda p: np.round(p * 1e9).astype(np.int64)  # noqa: E731
+    here = {tuple(k) for k in key(default.pattern)}
+    mirrored = {tuple(k) for k in key(default.pattern * (1, -1))}
+    assert here == mirrored
+
+
+def test_node_sets_are_nonempty_and_on_the_right_side(any_mesh, iso_config):
+    fem, mesh = any_mesh
+    g, lm = fem.geometry, landmarks(iso_config.anatomy, fem.geometry)
+    sets = mesh.node_sets
+    expected = set(SPRING_GROUPS) | {"EDC_end", "FPI_end", "LUM_end", "inner_surface",
+                                     "cs_proximal", "cs_distal", "ts_proximal", "ts_distal"}
+    assert set(sets) == expected
+    assert all(len(v) > 0 for v in sets.values())
+    x, s = mesh.pattern[:, 0], mesh.pattern[:, 1]
+    y = mesh.points[:, 1]
+    assert np.all(y[sets["radial_adhesion"]] > 0) and np.all(y[sets["ulnar_adhesion"]] < 0)
+    assert np.all(s[sets["LUM_end"]] > 0) and np.all(s[sets["FPI_end"]] < 0)
+    for name in SPRING_GROUPS:
+        assert np.all(mesh.layer[sets[name]] == 0), name
+    for name, x0 in (("EDC_end", lm["edc_end"]), ("FPI_end", lm["intrinsic_end"]), ("LUM_end", lm["intrinsic_end"])):
+        assert np.allclose(x[sets[name]], x0, rtol=0, atol=1e-9), name
+        assert set(mesh.layer[sets[name]]) == set(range(fem.mesh.layers + 1)), name
+    assert np.array_equal(sets["inner_surface"], np.flatnonzero(mesh.layer == 0))
+    third = (lm["pip"] - lm["mcp"]) / 3
+    for name in ("radial_adhesion", "ulnar_adhesion"):
+        assert np.all((x[sets[name]] > lm["mcp"] + third - 1e-9) & (x[sets[name]] < lm["pip"] - third + 1e-9))
+    assert np.all(np.abs(x[sets["joint_capsule"]] - lm["pip"]) <= 0.003 + 1e-9)
+    for name, end in (("central_slip_insertion", "cs_end"), ("terminal_slip_insertion", "ts_end")):
+        assert np.all((x[sets[name]] <= lm[end] + 1e-9) & (x[sets[name]] >= lm[end] - 0.002 - 1e-9)), name
+    assert np.all(np.abs(s[sets["sagittal_band_anchor"]]) >= g.hood_half_width - fem.mesh.size - 1e-9)
+    assert np.any(s[sets["sagittal_band_anchor"]] > 0) and np.any(s[sets["sagittal_band_anchor"]] < 0)
+    for name, end in (("cs_proximal", "cs_start"), ("cs_distal", "cs_end"),
+                      ("ts_proximal", "ts_start"), ("ts_distal", "ts_end")):
+        (node,) = sets[name]
+        assert mesh.layer[node] == 0 and s[node] == 0.0 and x[node] == pytest.approx(lm[end], abs=1e-9), name
+
+
+def test_deterministic(default, iso_config):
+    again = build_apparatus_mesh(iso_config.anatomy, iso_config.fem)
+    for field in ("points", "hexes", "region", "pattern", "layer"):
+        assert np.array_equal(getattr(default, field), getattr(again, field)), field
+        assert getattr(default, field).tobytes() == getattr(again, field).tobytes(), field
+    assert default.node_sets.keys() == again.node_sets.keys()
+    assert all(np.array_equal(default.node_sets[k], again.node_sets[k]) for k in default.node_sets)
+
+
+def test_refinement_scales_element_count(iso_config):
+    counts = {h: len(build_apparatus_mesh(iso_config.anatomy, with_mesh(iso_config.fem, size=h)).hexes)
+              for h in (0.0015, 0.00075)}
+    assert 3.0 < counts[0.00075] / counts[0.0015] < 5.0
+    layered = build_apparatus_mesh(iso_config.anatomy, with_mesh(iso_config.fem, layers=2))
+    assert len(layered.hexes) == 2 * counts[0.0015]
+
+
+def test_inner_surface_lies_on_the_bones_and_outer_at_the_thickness(any_mesh, iso_config):
+    fem, mesh = any_mesh
+    anatomy, g = iso_config.anatomy, fem.geometry
+    inner = mesh.node_sets["inner_surface"]
+    x = mesh.points[inner, 0]
+    radius = np.hypot(mesh.points[inner, 1], mesh.points[inner, 2])
+    assert np.allclose(x, mesh.pattern[inner, 0], rtol=0, atol=1e-15)
+    assert np.allclose(radius, bone_surface_radius(anatomy, x)[0] + g.gap, rtol=1e-12, atol=0)
+    lm = landmarks(anatomy, g)
+    starts = [-np.inf, lm["mcp"], lm["pip"], lm["dip"], np.inf]  # blends run distally (thinner bones)
+    for k, name in enumerate(("metacarpal", "proximal", "middle", "distal")):
+        far = (x >= starts[k] + 2 * BLEND) & (x <= starts[k + 1])
+        assert far.any() or name == "distal", name  # the terminal slip ends within the DIP blend
+        assert np.allclose(radius[far], anatomy.segment(name).bone_radius + g.gap, rtol=1e-12), name
+    # no inner node inside a bone modelled as a capsule (cylinder with hemispherical ends)
+    origin = {"metacarpal": 0.0, "proximal": lm["mcp"], "middle": lm["pip"], "distal": lm["dip"]}
+    for name, x0 in origin.items():
+        seg = anatomy.segment(name)
+        along = np.clip(x, x0, x0 + seg.length)
+        dist = np.hypot(np.hypot(x - along, mesh.points[inner, 1]), mesh.points[inner, 2])
+        assert dist.min() >= seg.bone_radius + g.gap * (1 - 1e-9), name
+    # midline nodes are dorsal; the outer layer is one thickness away (EDC end: central band only)
+    mid = inner[mesh.pattern[inner, 1] == 0]
+    assert np.allclose(mesh.points[mid, 1], 0) and np.all(mesh.points[mid, 2] > 0)
+    n2, layers = len(inner), fem.mesh.layers
+    gap = np.linalg.norm(mesh.points[layers * n2:] - mesh.points[:n2], axis=1)
+    edc = mesh.node_sets["EDC_end"][mesh.layer[mesh.node_sets["EDC_end"]] == 0]
+    assert np.allclose(gap[edc], fem.regions["central_band"].thickness)
+    t = [fem.regions[r].thickness for r in REGIONS]
+    assert gap.min() >= min(t) - 1e-12 and gap.max() <= max(t) + 1e-12
+
+
+def test_meshio_vtu_and_pattern_msh_round_trip(default, iso_config, tmp_path):
+    default.write(tmp_path / "apparatus.vtu")
+    back = meshio.read(tmp_path / "apparatus.vtu")
+    assert back.cells[0].type == "hexahedron" and len(back.cells[0].data) == len(default.hexes)
+    assert np.array_equal(back.cell_data["region"][0], default.region)
+    write_pattern_msh(iso_config.anatomy, iso_config.fem, tmp_path / "pattern.msh")
+    flat = meshio.read(tmp_path / "pattern.msh")
+    assert set(flat.field_data) == set(REGIONS)
+    assert sum(len(c.data) for c in flat.cells if c.type == "quad") == np.count_nonzero(default.layer[
+        default.hexes].min(axis=1) == 0)
+
+
+def test_bad_geometry_is_a_value_error(iso_config):
+    fem = iso_config.fem
+    with pytest.raises(ValueError, match="edc_start"):
+        build_apparatus_mesh(iso_config.anatomy, with_geometry(fem, edc_start=0.004))
+    with pytest.raises(ValueError, match="volar midline"):
+        build_apparatus_mesh(iso_config.anatomy, with_geometry(fem, hood_half_width=0.02))
+    # a hood reaching past the middle third of the proximal phalanx leaves no lateral band there
+    with pytest.raises(ValueError, match="radial_adhesion"):
+        build_apparatus_mesh(iso_config.anatomy, with_mesh(with_geometry(fem, hood_distal=0.030), size=COARSE))
