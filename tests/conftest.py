@@ -25,3 +25,19 @@ def finger(iso_config):
 def data(finger):
     from mbd.model import new_data
     return new_data(finger)
+
+
+#: Largest measured differences, filled by the cross-check tests and printed at the end of
+#: the run (so the agreement figures are visible in every CI log).
+AGREEMENT: dict[str, float] = {}
+
+
+def record_agreement(key: str, value: float) -> None:
+    AGREEMENT[key] = max(AGREEMENT.get(key, 0.0), float(value))
+
+
+def pytest_terminal_summary(terminalreporter):
+    if AGREEMENT:
+        terminalreporter.section("measured agreement (largest differences)")
+        for key, value in sorted(AGREEMENT.items()):
+            terminalreporter.write_line(f"{key}: {value:.3g}")

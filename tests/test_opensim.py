@@ -25,6 +25,8 @@ from mbd.model import (build_finger, fingertip_jacobian, fingertip_position,  # 
 from mbd.muscle import activation_for_force, equilibrium_fiber_length, tendon_force  # noqa: E402
 from mbd.osim_export import osim_xml, write_osim  # noqa: E402
 
+from conftest import record_agreement  # noqa: E402
+
 CONFIG = os.path.join(os.path.dirname(__file__), "..", "configs", "finger.yaml")
 POSTURES_DEG = [(0, 0, 0), (0, 45, 30), (30, 45, 15), (45, 70, 40)]
 FORCE_POSTURE_DEG = (0, 45, 30)
@@ -199,6 +201,8 @@ def test_lengths_and_moment_arms(pair, posture):
            if _rel(L_os[k], L[k]) > LENGTH_RTOL]
     assert not bad, f"path lengths differ at {posture} deg: {bad}"
     err = _rel(R_os, R, ARM_FLOOR)
+    record_agreement("OpenSim musculotendon length (4 postures), relative", float(np.max(_rel(L_os, L))))
+    record_agreement("OpenSim moment arm (4 postures), relative", float(err.max()))
     bad = [(names[k], pair.names[j], 1e3 * R[k, j], 1e3 * R_os[k, j])
            for k, j in zip(*np.nonzero(err > ARM_RTOL))]
     assert not bad, f"moment arms [mm] (muscle, joint, ours, OpenSim) at {posture} deg: {bad}"
@@ -223,6 +227,9 @@ def test_lengths_and_moment_arms_at_random_postures(pair):
         L, R = lengths_and_moment_arms(pair.model, pair.data, q)
         assert np.all(np.abs(L_os - L) <= 1e-3 * L_os)
         worst = max(worst, float(np.max(_rel(R_os, R, ARM_FLOOR))))
+        record_agreement("OpenSim musculotendon length (60 random postures), relative",
+                         float(np.max(np.abs(L_os - L) / L_os)))
+    record_agreement("OpenSim moment arm (60 random postures), relative", worst)
     assert worst < ARM_RTOL
 
 
@@ -242,6 +249,7 @@ def test_isometric_muscle_force(pair, activation):
     theirs = np.array([pair.muscle(n).getTendonForce(pair.state) for n in ms.names])
     assert np.all(ours > 0.05 * activation * ms.max_isometric_force)
     err = _rel(theirs, ours)
+    record_agreement("OpenSim isometric tendon force, relative", err.max())
     assert np.all(err < FORCE_RTOL), dict(zip(ms.names, err))
 
 
@@ -295,6 +303,8 @@ def test_static_fingertip_force(pair_no_gravity, muscle):
     mag = np.linalg.norm(F_os) / np.linalg.norm(F_ours) - 1.0
     cos = F_os @ F_ours / (np.linalg.norm(F_os) * np.linalg.norm(F_ours))
     angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    record_agreement("OpenSim fingertip force magnitude, relative", abs(mag))
+    record_agreement("OpenSim fingertip force direction, deg", angle)
     assert abs(mag) < TIP_MAG_RTOL, (F_ours, F_os)
     assert angle < TIP_ANGLE_DEG, (F_ours, F_os)
 
