@@ -177,7 +177,8 @@ def main(argv=None) -> int:
     icfg = cfg.mbd.integrator
     print(f"isometric {args.muscle}, posture MCP/PIP/DIP {tuple(args.posture_deg)} deg, "
           f"excitation {u:.5f} (target {args.fraction:g} F0 = {args.fraction * f0:.4f} N), "
-          f"{args.duration:g} s, {model.muscles.n} muscle(s) integrated")
+          f"{args.duration:g} s, {model.muscles.n} muscle(s) in both models (OpenSim integrates "
+          f"all their states; ours only the driven muscle's, since idle muscles carry no force)")
     print(f"  ours    : {t_ours * 1e3:9.1f} ms  (setup {ours['setup'] * 1e3:.1f} ms; solve_ivp "
           f"{icfg.method} rtol {icfg.rtol:g} atol {icfg.atol:g}, {ours['rhs']} rhs evaluations)")
     print(f"  OpenSim : {t_osim * 1e3:9.1f} ms  (setup {osim_res['setup'] * 1e3:.1f} ms; "
