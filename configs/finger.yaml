@@ -228,6 +228,13 @@ fem:
     central_slip_insertion: {stiffness_N_per_mm: 500.0, anchor: node}
     terminal_slip_insertion: {stiffness_N_per_mm: 500.0, anchor: node}
     sagittal_band_anchor: {stiffness_N_per_mm: 20.0, anchor: node}
+  # Frictionless penalty contact on the bone capsules (per node). penalty: 150 N/mm (was the
+  # 50 N/mm code default), stiff enough that the max penetration stays under 0.05 mm with the
+  # regions' moduli at 150 % (0.084 mm at 50 N/mm, nominal moduli). smoothing: the stiffness
+  # ramps in over +-0.05 mm of the surface (C2 law, fem.contact) instead of jumping, which stops
+  # grazing nodes (EDC tendon on the metacarpal, slips on the phalanges) from chattering in Newton;
+  # it moves the contact surface by at most 0.05 mm, under 1 % of the moment arms.
+  contact: {penalty_N_per_mm: 150.0, smoothing_mm: 0.1}
   tendons:
     EDC: {line_of_action: [-1.0, 0.0, 0.0]}
     FPI: {line_of_action: [-1.0, -0.1, -0.3]}

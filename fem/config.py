@@ -81,7 +81,10 @@ class SpringGroupConfig:
 @dataclass(frozen=True, kw_only=True)
 class ContactConfig:
     enabled: bool = setting(Boolean(), True, doc="frictionless sliding contact on the bones")
-    penalty: float = setting(Number("N_per_mm", gt=0), 50.0e3, doc="penalty stiffness per contact node")
+    penalty: float = setting(Number("N_per_mm", gt=0), 150.0e3, doc="penalty stiffness per contact node")
+    smoothing: float = setting(Number("mm", ge=0), 1.0e-4, doc="width of the band around zero penetration over "
+                               "which the penalty stiffness ramps from 0 to its full value (C2 penalty, "
+                               "fem.contact); 0: the plain penalty k max(g, 0)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -95,12 +98,31 @@ class TendonConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class SolverConfig:
-    rotation_steps: int = setting(Number(integer=True, ge=1), 4, doc="initial steps of the posture ramp")
-    force_steps: int = setting(Number(integer=True, ge=1), 4, doc="initial steps of the tendon-force ramp")
+    rotation_steps: int = setting(Number(integer=True, ge=1), 3, doc="initial steps of the posture ramp")
+    force_steps: int = setting(Number(integer=True, ge=1), 2, doc="initial steps of the tendon-force ramp")
     max_cuts: int = setting(Number(integer=True, ge=0), 8, doc="step halvings allowed before failing")
-    max_iterations: int = setting(Number(integer=True, ge=1), 25, doc="Newton iterations per step")
+    max_iterations: int = setting(Number(integer=True, ge=1), 100, doc="Newton iterations per step (a step "
+                                  "past a snap, e.g. the hood edges buckling around the metacarpal head "
+                                  "without the sagittal band anchors, needs a long energy descent)")
+    easy_iterations: int = setting(Number(integer=True, ge=1), 4, doc="a step converged in at most this "
+                                   "many iterations doubles the next one")
+    predictor_blend: float = setting(Number("mm", ge=0), 0.004, doc="half width of the zone over which the "
+                                     "posture predictor blends the rigid motions of two bones across each "
+                                     "joint (fem.solve); 0: switch bone at the joint centre")
+    project_predictor: bool = setting(Boolean(), True, doc="move predicted nodes that lie inside a bone back "
+                                      "onto its surface before Newton starts")
+    damp_short_steps: bool = setting(Boolean(), True, doc="raise the Newton shift (Levenberg damping) after "
+                                     "a step the line search had to cut below a quarter, and keep it after a "
+                                     "full step that decreased the energy by under a quarter of the quadratic "
+                                     "model's prediction (trust-region style)")
+    initial_shift: float = setting(Number(ge=0), 1e-3, doc="Levenberg shift (relative to the mean tangent "
+                                   "diagonal) the Newton iterations of a posture step start with")
+    damping: float = setting(Number(gt=0), 1e-3, doc="smallest shift set after a short step")
     tolerance: float = setting(Number(gt=0), 1e-6, doc="residual tolerance relative to the larger of the "
                                "applied tendon load and 1 N")
+    step_tolerance: float = setting(Number(gt=0), 1e-2, doc="residual tolerance (relative, as tolerance) of "
+                                    "the intermediate steps of a ramp; the last step of each ramp meets "
+                                    "tolerance")
     write_steps: bool = setting(Boolean(), False, doc="write a VTU per load step")
 
 

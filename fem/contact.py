@@ -2,9 +2,26 @@
 
 Each bone is a capsule: the segment from its proximal joint centre to its
 distal end along the bone's ``x`` axis, inflated by its ``bone_radius``. A
-node at distance d < r from the capsule's axis segment has penetration
-g = r - d and stores the energy k g^2 / 2, so the contact force is k g along
-the outward normal: no friction, the node slides freely along the surface.
+node at distance d from the capsule's axis segment has penetration g = r - d;
+the contact force is f(g) along the outward normal: no friction, the node
+slides freely along the surface.
+
+The penalty law is f = k max(g, 0) (energy k g^2 / 2), smoothed over a band
+|g| < w/2 (``smoothing`` w) so that its stiffness ramps linearly from 0 to k
+instead of jumping:
+
+    g <= -w/2:      f = 0
+    |g| <  w/2:     f = k (g + w/2)^2 / (2 w)          (stiffness k (g + w/2) / w)
+    g >=  w/2:      f = k g                            (the unsmoothed law)
+
+Why: with k ~ 10^7-10^8 N/m per node against a thin sheet whose bending
+stiffness is a few N/m, the C1 law (stiffness jump k at g = 0) makes Newton
+chatter: nodes grazing the bone (the EDC tendon lying on the metacarpal, the
+slips on the phalanges) switch in and out of contact at every iteration and
+the line search halves the step many times. The C2 law keeps the tangent
+continuous; a node pressed harder than k w / 2 sees exactly the unsmoothed
+law, so the penetration under load is unchanged, and a grazing node carries
+at most k w / 8 at zero gap. ``smoothing = 0`` is the unsmoothed law.
 The energy form gives an exact tangent and makes the joint moments the
 derivatives of one potential (checked in the tests).
 """
@@ -16,7 +33,7 @@ import numpy as np
 
 from cosim.anatomy import SEGMENTS, Anatomy
 
-__all__ = ["Capsule", "bone_capsules", "ContactTerms", "contact_terms"]
+__all__ = ["Capsule", "bone_capsules", "ContactTerms", "contact_terms", "penalty_law"]
 
 
 @dataclass(frozen=True)
@@ -39,8 +56,30 @@ class ContactTerms:
     max_penetration: float
 
 
-def contact_terms(x: np.ndarray, poses: dict, capsules: tuple[Capsule, ...], penalty: float) -> ContactTerms:
-    """Penalty contact of nodes ``x`` (M, 3) [m] with the bone capsules at ``poses``."""
+def penalty_law(g: np.ndarray, penalty: float, smoothing: float = 0.0):
+    """Energy, force and stiffness (dE/dg, d2E/dg2) of the (smoothed) penalty at penetrations ``g``."""
+    g = np.asarray(g, dtype=float)
+    k, w = penalty, smoothing
+    if w <= 0:
+        on = g > 0
+        gp = np.where(on, g, 0.0)
+        return 0.5 * k * gp * gp, k * gp, k * on.astype(float)
+    a = np.clip(g + 0.5 * w, 0.0, w)           # position in the smoothing band
+    lin = g >= 0.5 * w
+    e = np.where(lin, 0.5 * k * g * g + k * w * w / 24.0, k * a ** 3 / (6.0 * w))
+    f = np.where(lin, k * g, k * a * a / (2.0 * w))
+    s = np.where(lin, k, k * a / w)
+    return e, f, s
+
+
+def contact_terms(x: np.ndarray, poses: dict, capsules: tuple[Capsule, ...], penalty: float,
+                  smoothing: float = 0.0) -> ContactTerms:
+    """Penalty contact of nodes ``x`` (M, 3) [m] with the bone capsules at ``poses``.
+
+    ``smoothing`` [m] is the width of the band around g = 0 over which the penalty
+    stiffness ramps up (module docstring); 0 gives the plain penalty k max(g, 0).
+    ``max_penetration`` is the largest geometric penetration g > 0 [m].
+    """
     M = len(x)
     force = np.zeros((M, 3))
     hess = np.zeros((M, 3, 3))
@@ -55,23 +94,24 @@ def contact_terms(x: np.ndarray, poses: dict, capsules: tuple[Capsule, ...], pen
         rel[:, 0] -= t
         d = np.linalg.norm(rel, axis=1)
         g = cap.radius - d
-        hit = (g > 0) & (d > 1e-12)
+        hit = (g > (-0.5 * smoothing if smoothing > 0 else 0.0)) & (d > 1e-12)
         f_bone = np.zeros((M, 3))
         if np.any(hit):
             n_loc = rel[hit] / d[hit, None]
             n = n_loc @ R.T                  # world outward normals
             gh = g[hit]
-            energy += 0.5 * penalty * float(gh @ gh)
+            e_h, f_h, s_h = penalty_law(gh, penalty, smoothing)
+            energy += float(e_h.sum())
             max_pen = max(max_pen, float(gh.max()))
-            f_node = penalty * gh[:, None] * n
+            f_node = f_h[:, None] * n
             force[hit] += f_node
             f_bone[hit] = -f_node
-            # d2E = k n n^T - k g d2d; d2d = (I - n n^T - a a^T)/d on the shaft, (I - n n^T)/d at the caps
+            # d2E = E'' n n^T - E' d2d; d2d = (I - n n^T - a a^T)/d on the shaft, (I - n n^T)/d at the caps
             on_shaft = (y[hit, 0] > 0) & (y[hit, 0] < cap.length)
             axis = R[:, 0]
             nn = n[:, :, None] * n[:, None, :]
             d2d = (eye - nn - on_shaft[:, None, None] * np.outer(axis, axis)) / d[hit, None, None]
-            hess[hit] += penalty * (nn - gh[:, None, None] * d2d)
+            hess[hit] += s_h[:, None, None] * nn - f_h[:, None, None] * d2d
         bone_force[cap.segment] = f_bone
     return ContactTerms(energy=energy, force=force, hessian=hess, bone_force=bone_force,
-                        max_penetration=max_pen)
+                        max_penetration=max(max_pen, 0.0))

@@ -16,10 +16,16 @@ Everything derives from one total potential
 plus the tendon guides (linear springs across each tendon's line of action at
 its end, fixed to the metacarpal), so the equilibrium is dPi/du = 0 and the moment the apparatus exerts about
 joint j is M_j = -dPi/dq_j at equilibrium (flexion positive), computed from
-the spring and contact forces on the bones distal to j.
+the spring and contact forces on the bones distal to j. W_contact is the
+smoothed penalty of :mod:`fem.contact` (``fem.contact.penalty`` and ``smoothing``).
+
+:func:`potential` gives Pi, its gradient and Hessian (the springs, contact and
+guides only touch each node's diagonal 3x3 block, added straight into the
+solid's CSR data); :func:`potential_energy` gives Pi alone, for line searches.
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,7 +37,7 @@ from .contact import Capsule, bone_capsules, contact_terms
 from .forms import assemble_svk, lame
 from .springs import SpringSet, build_springs, spring_terms
 
-__all__ = ["FEModel", "Potential", "build_fe_model", "potential", "joint_moments", "node_positions",
+__all__ = ["FEModel", "Potential", "build_fe_model", "potential", "potential_energy", "joint_moments", "node_positions",
            "tendon_load_vector"]
 
 
@@ -111,49 +117,130 @@ class Potential:
     parts: dict
 
 
-def _blocks(model: FEModel, nodes: np.ndarray, blocks: np.ndarray) -> sp.csr_matrix:
-    d = model.dofs[nodes]                                    # (M, 3)
-    rows = np.repeat(d, 3, axis=1).ravel()
-    cols = np.tile(d, (1, 3)).ravel()
-    return sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(model.ndofs, model.ndofs))
+def _block_slots(tangent: sp.csr_matrix, dofs: np.ndarray) -> np.ndarray:
+    """Position in ``tangent.data`` of every node's diagonal 3x3 block, shape (N, 3, 3).
+
+    Springs, contact and tendon guides only add to the diagonal blocks of their
+    nodes, which every node has in the solid's pattern; adding them into the
+    data array in place keeps one sparsity pattern and avoids several sparse
+    additions per evaluation.
+    """
+    A = tangent.tocsr()
+    if not A.has_sorted_indices:
+        A = A.sorted_indices()
+    n = A.shape[0]
+    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(A.indptr))
+    keys = rows * n + A.indices
+    want = (np.repeat(dofs, 3, axis=1).reshape(-1, 3, 3).astype(np.int64) * n
+            + np.tile(dofs, (1, 3)).reshape(-1, 3, 3))
+    pos = np.searchsorted(keys, want)
+    if np.any(pos >= keys.size) or np.any(keys[np.minimum(pos, keys.size - 1)] != want):
+        raise ValueError("a node's diagonal block is missing from the solid's sparsity pattern")
+    return pos
 
 
-def potential(model: FEModel, u: np.ndarray, posture: dict, load: np.ndarray) -> Potential:
-    """Total potential, residual dPi/du and tangent at displacement ``u`` [m], joint angles
-    ``posture`` [rad] and dead load vector ``load`` [N]."""
-    poses = segment_poses(model.anatomy, posture)
-    w_el, r, K = assemble_svk(model.basis, u, model.lam, model.mu)
-    x = node_positions(model, u)
-    s = model.springs
-    st = spring_terms(x[s.node], poses, s)
-    np.add.at(r, model.dofs[s.node], -st.force)
-    K = K + _blocks(model, s.node, st.hessian)
-    energy = w_el + st.energy - float(load @ u)
-    ct = None
-    if model.config.contact.enabled:
-        cn = model.contact_nodes
-        ct = contact_terms(x[cn], poses, model.capsules, model.config.contact.penalty)
-        r[model.dofs[cn]] -= ct.force
-        K = K + _blocks(model, cn, ct.hessian)
-        energy += ct.energy
-    w_guide = 0.0
+def _pattern(model: FEModel):
+    """(indptr, indices, block slots) of the tangent, computed once per model."""
+    cached = _PATTERNS.get(id(model))
+    if cached is not None and cached[0]() is model:
+        return cached[1]
+    _, _, K = assemble_svk(model.basis, np.zeros(model.ndofs), model.lam, model.mu)
+    K = K.tocsr()
+    if not K.has_sorted_indices:
+        K = K.sorted_indices()  # a copy: never sort the solid kernel's cached arrays in place
+    out = (K.indptr, K.indices, _block_slots(K, model.dofs))
+    _PATTERNS[id(model)] = (weakref.ref(model), out)
+    return out
+
+
+_PATTERNS: dict = {}  # id(model) -> (weak reference, pattern): FEModel is not hashable
+
+
+def _svk_energy(model: FEModel, u: np.ndarray) -> float:
+    """Strain energy alone (no residual or tangent): the cheap evaluation for line searches."""
+    try:
+        from .forms import _kernel
+        k = _kernel(model.basis)
+        nel, _, nb, _ = k.grads.shape
+        ue = np.asarray(u, dtype=float)[k.edofs].reshape(nel, 1, nb, 3)
+        F = np.matmul(ue.transpose(0, 1, 3, 2), k.grads) + np.eye(3)
+    except (ImportError, AttributeError):  # kernel internals changed: take the full assembly
+        return assemble_svk(model.basis, u, model.lam, model.mu)[0]
+    E = 0.5 * (np.matmul(F.transpose(0, 1, 3, 2), F) - np.eye(3))
+    trE = np.trace(E, axis1=2, axis2=3)
+    return float(np.sum(k.dx * (0.5 * model.lam[:, None] * trE ** 2 + model.mu[:, None] * np.sum(E * E, axis=(2, 3)))))
+
+
+def _guides(model: FEModel):
+    """(nodes, k per node, projector across the line) of every tendon guide."""
     for name, nodes in model.tendon_nodes.items():
         tcfg = model.config.tendons[name]
         if tcfg.guide_stiffness <= 0:
             continue
         d = np.array(tcfg.line_of_action)
-        P = np.eye(3) - np.outer(d, d)
-        k = tcfg.guide_stiffness / len(nodes)
+        yield nodes, tcfg.guide_stiffness / len(nodes), np.eye(3) - np.outer(d, d)
+
+
+def potential_energy(model: FEModel, u: np.ndarray, posture: dict, load: np.ndarray) -> float:
+    """The total potential Pi alone (same value as ``potential(...).energy``), about a third of its cost."""
+    poses = segment_poses(model.anatomy, posture)
+    x = node_positions(model, u)
+    s = model.springs
+    total = _svk_energy(model, u) + spring_terms(x[s.node], poses, s).energy - float(load @ u)
+    if model.config.contact.enabled:
+        total += contact_terms(x[model.contact_nodes], poses, model.capsules, model.config.contact.penalty,
+                               model.config.contact.smoothing).energy
+    for nodes, k, P in _guides(model):
+        across = u[model.dofs[nodes]] @ P
+        total += 0.5 * k * float(np.sum(across * across))
+    return total
+
+
+def potential(model: FEModel, u: np.ndarray, posture: dict, load: np.ndarray) -> Potential:
+    """Total potential, residual dPi/du and tangent at displacement ``u`` [m], joint angles
+    ``posture`` [rad] and dead load vector ``load`` [N]."""
+    indptr, indices, slots = _pattern(model)
+    poses = segment_poses(model.anatomy, posture)
+    w_el, r, K = assemble_svk(model.basis, u, model.lam, model.mu)
+    K = K.tocsr()
+    if K.indices is not indices:  # the kernel's cached pattern arrays: nothing to check
+        if not K.has_sorted_indices:
+            K = K.sorted_indices()
+        if K.indices.size != indices.size or not np.array_equal(K.indptr, indptr) \
+                or not np.array_equal(K.indices, indices):
+            raise RuntimeError("the solid's sparsity pattern changed between evaluations")
+    x = node_positions(model, u)
+    s = model.springs
+    st = spring_terms(x[s.node], poses, s)
+    np.add.at(r, model.dofs[s.node], -st.force)
+    block_slots, block_values = [slots[s.node]], [st.hessian]
+    energy = w_el + st.energy - float(load @ u)
+    ct = None
+    if model.config.contact.enabled:
+        cn = model.contact_nodes
+        ct = contact_terms(x[cn], poses, model.capsules, model.config.contact.penalty,
+                           model.config.contact.smoothing)
+        r[model.dofs[cn]] -= ct.force
+        block_slots.append(slots[cn])
+        block_values.append(ct.hessian)
+        energy += ct.energy
+    w_guide = 0.0
+    for nodes, k, P in _guides(model):
         idx = model.dofs[nodes]
         across = u[idx] @ P
         w_guide += 0.5 * k * float(np.sum(across * across))
-        r[idx] += k * across
-        K = K + _blocks(model, nodes, np.broadcast_to(k * P, (len(nodes), 3, 3)))
+        np.add.at(r, idx, k * across)
+        block_slots.append(slots[nodes])
+        block_values.append(np.broadcast_to(k * P, (len(nodes), 3, 3)))
     energy += w_guide
     r = r - load
+    data = K.data + np.bincount(np.concatenate([b.ravel() for b in block_slots]),
+                                weights=np.concatenate([np.ravel(v) for v in block_values]),
+                                minlength=K.data.size)
+    tangent = sp.csr_matrix((data, indices, indptr), shape=K.shape)
     parts = {"strain": w_el, "springs": st.energy, "contact": ct.energy if ct else 0.0,
              "tendon_guides": w_guide, "load": -float(load @ u)}
-    return Potential(energy=energy, residual=r, tangent=K.tocsr(), springs=st, contact=ct, parts=parts)
+    return Potential(energy=energy, residual=r, tangent=tangent, springs=st, contact=ct, parts=parts)
 
 
 def joint_moments(model: FEModel, pot: Potential, u: np.ndarray, posture: dict) -> dict[str, float]:

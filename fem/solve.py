@@ -8,6 +8,38 @@ reference study compare it with the loaded state, and the cosimulation
 subtracts its joint moments as the study's passive run. A failed solve is
 returned with ``converged = False`` and a message naming the ramp, the
 fraction reached, the posture and the residual; it never passes silently.
+
+Why the posture ramp used to be slow (MCP 60 / PIP 45 / DIP 30 deg: 249 Newton
+iterations, 26 s), and what each remedy here addresses:
+
+* The old predictor carried every node with the bone under it and switched
+  bone at the joint centre, so the elements straddling a joint were sheared
+  apart (35 % strain at MCP 15 deg, a strain energy 200 times the equilibrium
+  one) and the first Newton increments were centimetres. :func:`_skin` blends
+  the rigid motions smoothly across each joint (rotation about the joint
+  centre by a C2 fraction of the joint angle).
+* A plain secant on u shortens rotated chords. The predictor is a secant of
+  the deviations from that blended rigid motion, in its rotating frames
+  (:func:`_ramp`), and the carried state is used instead when its energy is
+  lower (in the force ramp the secant overshoots where contact engages).
+* The rest gap (0.3 mm) closes during the first step, and extrapolating it
+  pushed lateral-band and intrinsic-tendon nodes 0.2-0.3 mm into the bones
+  (contact residuals of 20 N per node at the predictor). :func:`_project_out`
+  puts predicted nodes back on the bone surface.
+* Soft modes (free intrinsic-tendon flaps, lateral-band edges lifting off at
+  the PIP, the EDC tendon bending: tangent eigenvalues of 3-10 N/m against a
+  mean diagonal of 9e4 N/m) made full Newton steps overshoot by 10-100 times
+  in the first iterations of a posture step. Those iterations start with a
+  Levenberg shift (``solver.initial_shift``), raised after short steps.
+* Grazing contact (stiffness jump at g = 0) made nodes chatter; the penalty is
+  smoothed (``fem.contact.smoothing``, :mod:`fem.contact`).
+* Intermediate steps only define the path: they stop at ``solver.step_tolerance``;
+  the last step of each ramp meets ``solver.tolerance``.
+* Per iteration: SuperLU in symmetric mode with a reused minimum-degree
+  ordering (:class:`fem.newton.OrderedSolver`, about 14-18 ms against 90 ms for
+  ``spsolve``), spring/contact/guide blocks added into the solid's CSR data
+  (one pattern, no sparse additions), and energy-only line-search trials
+  (:func:`fem.model.potential_energy`).
 """
 from __future__ import annotations
 
@@ -16,8 +48,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .model import FEModel, Potential, potential, tendon_load_vector
-from .newton import minimize
+from cosim.anatomy import segment_poses
+
+from .model import FEModel, Potential, potential, potential_energy, tendon_load_vector
+from .newton import OrderedSolver, minimize
 
 __all__ = ["StepRecord", "FESolution", "solve_posture", "kinematic_guess"]
 
@@ -49,61 +83,161 @@ class FESolution:
         return sum(s.iterations for s in self.steps)
 
 
-def kinematic_guess(model: FEModel, posture: dict) -> np.ndarray:
-    """Displacement that carries each node rigidly with the bone it lies over (by rest x).
+def _blend(v: np.ndarray) -> np.ndarray:
+    """C2 smoothstep from 0 (v <= 0) to 1 (v >= 1)."""
+    v = np.clip(v, 0.0, 1.0)
+    return v * v * v * (10.0 - 15.0 * v + 6.0 * v * v)
 
-    A predictor for the first posture step: bonded insertions then start
-    near their anchors instead of millimetres away.
+
+def _skin(model: FEModel, posture: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid motion (R (N, 3, 3), t (N, 3)) that carries each node with the bones, blended across joints.
+
+    A node at rest x follows joint j by the fraction w_j(x) of its angle, a C2
+    step from 0 to 1 over ``solver.predictor_blend`` either side of the joint
+    centre: the node is posed as a point of the distal phalanx in the chain
+    with angles w_j(x) q_j. Far from a joint this is the rigid motion of the
+    bone under the node; across a joint it rotates the node about the joint
+    centre by part of the joint angle, so the sheet is wrapped around the joint
+    smoothly instead of sheared apart at the joint centre (the old predictor
+    switched bone at the centre: at MCP 15 deg it started Newton from a strain
+    energy 200 times the equilibrium one, with centimetre first increments).
     """
-    from cosim.anatomy import SEGMENTS, segment_poses
-    poses = segment_poses(model.anatomy, posture)
-    rest = segment_poses(model.anatomy, {})
+    from cosim.anatomy import joint_axes
+    half = model.config.solver.predictor_blend
+    centres = joint_axes(model.anatomy, {})
+    x = model.mesh.pattern[:, 0]
+    names = [j for j in model.joints if posture.get(j, 0.0) != 0.0]
+    if not names:
+        N = len(x)
+        return np.broadcast_to(np.eye(3), (N, 3, 3)), np.zeros((N, 3))
+    W = np.column_stack([_blend((x - centres[j][0][0] + half) / (2 * half)) if half > 0
+                         else (x >= centres[j][0][0]).astype(float) for j in names])
+    rows, inverse = np.unique(np.round(W, 12), axis=0, return_inverse=True)
+    R0, p0 = segment_poses(model.anatomy, {})["distal"]
+    Rs, ts = np.empty((len(rows), 3, 3)), np.empty((len(rows), 3))
+    for i, w in enumerate(rows):
+        R, p = segment_poses(model.anatomy, {j: wj * posture[j] for j, wj in zip(names, w)})["distal"]
+        Rs[i] = R @ R0.T
+        ts[i] = p - Rs[i] @ p0
+    inverse = inverse.ravel()
+    return Rs[inverse], ts[inverse]
+
+
+def _pull(model: FEModel, u: np.ndarray, skin) -> np.ndarray:
+    """Node deviations (N, 3) from the skinned rest shape, in the skinned (bone-following) frames."""
+    R, t = skin
     X = model.mesh.points
-    starts = np.array([rest[s][1][0] for s in SEGMENTS[1:]])
-    bone = np.searchsorted(starts, model.mesh.pattern[:, 0], side="right")
-    u = np.zeros_like(X)
-    for b, seg in enumerate(SEGMENTS):
-        sel = bone == b
-        R, p = poses[seg]
-        R0, p0 = rest[seg]
-        u[sel] = (X[sel] - p0) @ (R @ R0.T).T + p - X[sel]
+    return np.einsum("nji,nj->ni", R, X + u[model.dofs] - t) - X
+
+
+def _push(model: FEModel, d: np.ndarray, skin) -> np.ndarray:
+    """Displacement vector of the deviations ``d`` carried by the skinning ``skin``."""
+    R, t = skin
+    X = model.mesh.points
     out = np.zeros(model.ndofs)
-    out[model.dofs] = u
+    out[model.dofs] = np.einsum("nij,nj->ni", R, X + d) + t - X
     return out
 
 
+def _project_out(model: FEModel, u: np.ndarray, posture: dict) -> np.ndarray:
+    """``u`` with every contact node that a predictor pushed into a bone moved back onto its surface.
+
+    The correction (along the capsule's outward normal, by the penetration) is
+    applied to the node's whole column through the thickness, so the elements
+    keep their shape. An extrapolated state can put nodes a few tenths of a
+    millimetre inside a bone, where the penalty (5e7 N/m per node) makes forces
+    of 10 N and a tangent that sends the first Newton step far off.
+    """
+    if not model.config.contact.enabled:
+        return u
+    mesh = model.mesh
+    cn = model.contact_nodes
+    n2 = int(np.sum(mesh.layer == 0))
+    columns = cn[:, None] + n2 * np.arange(int(mesh.layer.max()) + 1)[None, :]   # (M, layers + 1)
+    x = mesh.points[cn] + u[model.dofs[cn]]
+    shift = np.zeros_like(x)
+    poses = segment_poses(model.anatomy, posture)
+    for cap in model.capsules:
+        R, p = poses[cap.segment]
+        y = (x + shift - p) @ R
+        rel = y.copy()
+        rel[:, 0] -= np.clip(y[:, 0], 0.0, cap.length)
+        d = np.linalg.norm(rel, axis=1)
+        g = cap.radius - d
+        hit = (g > 0) & (d > 1e-12)
+        if np.any(hit):
+            shift[hit] += (g[hit] / d[hit])[:, None] * (rel[hit] @ R.T)
+    out = u.copy()
+    moved = np.flatnonzero(np.any(shift != 0.0, axis=1))
+    for k in range(columns.shape[1]):
+        out[model.dofs[columns[moved, k]]] += shift[moved]
+    return out
+
+
+def kinematic_guess(model: FEModel, posture: dict) -> np.ndarray:
+    """Displacement that carries each node with the bones, blended smoothly across each joint.
+
+    A predictor for the first posture step (see :func:`_skin`): bonded insertions
+    then start near their anchors instead of millimetres away, and the sheet is
+    wrapped over each joint instead of sheared apart at its centre.
+    """
+    return _push(model, np.zeros_like(model.mesh.points), _skin(model, posture))
+
+
 def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: FESolution,
-          describe, first_guess=None) -> tuple[np.ndarray, bool, str]:
+          describe, solver: OrderedSolver | None = None) -> tuple[np.ndarray, bool, str]:
     """Take ``state_at(fraction) -> (posture, load)`` from fraction 0 to 1 adaptively.
 
-    Each step starts from a secant extrapolation of the last two accepted states
-    (or ``first_guess(fraction)`` for the first step), which keeps the starting
-    residual small when bones move under bonded insertions.
+    Predictor (co-rotational secant): every accepted state is pulled back into
+    the bone-following frames of its posture (:func:`_skin`); the deviations of
+    the last two states are extrapolated linearly to the target fraction and
+    pushed forward with the target posture's frames. Large joint rotations are
+    thus carried exactly (a plain secant on u would shorten the rotated chords
+    and push nodes into the bones), and the slow trends (the sheet sliding over
+    the bones, the bands stretching) are extrapolated. With one state only
+    (the first step) the deviations are carried unchanged: from rest that is
+    :func:`kinematic_guess`. With a fixed posture (the force ramp) it is the
+    ordinary secant.
     """
     cfg = model.config.solver
     done, delta, cuts = 0.0, 1.0 / steps, 0
-    history = [(0.0, u)]
+    posture0, _ = state_at(0.0)
+    solver = solver if solver is not None else OrderedSolver()
+    history = [(0.0, _pull(model, u, _skin(model, posture0)))]
     while done < 1.0 - 1e-12:
         target = min(1.0, done + delta)
+        if target > 1.0 - 1e-9:
+            target = 1.0
         posture, load = state_at(target)
         scale = max(float(np.linalg.norm(load)), 1.0)
-        if len(history) >= 2:
-            (f0, u0), (f1, u1) = history[-2], history[-1]
-            guess = u1 + (u1 - u0) * (target - f1) / (f1 - f0)
-        elif first_guess is not None:
-            guess = u + first_guess(target)
+        skin = _skin(model, posture)
+        candidates = [history[-1][1]]
+        if len(history) >= 2 and history[-1][0] > history[-2][0]:
+            (f0, d0), (f1, d1) = history[-2], history[-1]
+            candidates.append(d1 + (d1 - d0) * (target - f1) / (f1 - f0))
+        guesses = [_push(model, d, skin) for d in candidates]
+        if cfg.project_predictor:
+            guesses = [_project_out(model, g, posture) for g in guesses]
+        if len(guesses) > 1:  # the carried and the extrapolated state: start from the lower energy
+            energies = [potential_energy(model, g, posture, load) for g in guesses]
+            guess = guesses[int(np.nanargmin(energies))]
         else:
-            guess = u
+            guess = guesses[0]
         report = minimize(lambda x: _energy_residual_tangent(model, x, posture, load), guess,
-                          atol=cfg.tolerance * scale, max_iter=cfg.max_iterations)
+                          atol=(cfg.tolerance if target == 1.0 else max(cfg.tolerance, cfg.step_tolerance)) * scale,
+                          max_iter=cfg.max_iterations,
+                          energy=lambda x: potential_energy(model, x, posture, load),
+                          damp_short_steps=cfg.damp_short_steps,
+                          initial_shift=cfg.initial_shift if phase == "posture" else 0.0,
+                          damping=cfg.damping, linear_solver=solver)
         last = report.residual_norms[-1] if report.residual_norms else float("nan")
         out.steps.append(StepRecord(phase, target, report.iterations, float(last), report.converged))
         if report.converged:
             u, done, cuts = report.x, target, 0
-            history.append((done, u))
+            history.append((done, _pull(model, u, skin)))
             if cfg.write_steps:
                 out.snapshots.append((phase, target, u.copy()))
-            if report.iterations <= 4:  # an easy step: try a longer one next
+            if report.iterations <= cfg.easy_iterations:  # an easy step: try a longer one next
                 delta *= 2.0
             continue
         cuts += 1
@@ -131,13 +265,13 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     u = np.zeros(model.ndofs) if u0 is None else np.array(u0, float)
     zero = np.zeros(model.ndofs)
     full_load = tendon_load_vector(model, tendon_forces)
+    solver = OrderedSolver()  # one fill-reducing ordering for every Newton step of this solve
     out = FESolution(posture=dict(posture), tendon_forces=dict(tendon_forces), u_unloaded=u,
                      u_loaded=u, converged=False, message="")
     deg = lambda f: ", ".join(f"{j} {np.degrees(f * a):.1f}" for j, a in posture.items()) + " deg"  # noqa: E731
     at = lambda f: {j: f * a for j, a in posture.items()}  # noqa: E731
     u, ok, msg = _ramp(model, u, lambda f: (at(f), zero), "posture", model.config.solver.rotation_steps,
-                       out, lambda f: "posture " + deg(f),
-                       first_guess=(lambda f: kinematic_guess(model, at(f))) if u0 is None else None)
+                       out, lambda f: "posture " + deg(f), solver)
     out.u_unloaded = u
     if not ok:
         out.message = msg
@@ -146,7 +280,7 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     if np.any(full_load):
         u, ok, msg = _ramp(model, u, lambda f: (posture, f * full_load), "force",
                            model.config.solver.force_steps, out,
-                           lambda f: f"posture {deg(1.0)}, {100 * f:.0f} % of {forces}")
+                           lambda f: f"posture {deg(1.0)}, {100 * f:.0f} % of {forces}", solver)
     out.u_loaded = u
     out.converged = ok
     out.message = msg or "converged"
