@@ -75,3 +75,33 @@ def test_export_osim_command_writes_the_model(tmp_path):
     root = ET.parse(out).getroot()
     muscles = root.findall(".//Millard2012EquilibriumMuscle")
     assert {m.get("name") for m in muscles} == {"FDP", "FDS", "FDIm", "FDIL", "EDC", "EI", "FPI", "LUM"}
+
+
+def test_fe_strain_study_writes_the_public_summary(tmp_path):
+    cfg = cosim.load_config(os.path.join(CONFIGS, "validate_strain.yaml"), overrides=[
+        "fem.mesh.size_mm=2.5",
+        "study.postures=[{name: posture_1, posture_deg: {}}, {name: posture_3, posture_deg: {pip: 45, dip: 30}}]"])
+    s = cosim.run(cfg, str(tmp_path))
+    assert set(s) >= {"config_hash", "versions", "cases"}
+    assert s["all_converged"]
+    for c in s["cases"]:
+        assert set(c) >= {"name", "posture_deg", "strain_percent", "joint_moments_Nm", "spring_forces_N",
+                          "converged", "newton_iterations", "max_penetration_mm"}
+        assert set(c["strain_percent"]) == {"CS", "TS"}
+        assert set(c["joint_moments_Nm"]) == {"mcp", "pip", "dip"}
+        assert c["strain_percent"]["CS"] > 0 and c["strain_percent"]["TS"] > 0
+        assert c["max_penetration_mm"] < 0.05
+        assert c["joint_moments_Nm"]["pip"] < 0  # the loaded EDC extends the PIP
+    # strain falls with PIP/DIP flexion (the trend the reference study reports)
+    assert s["cases"][1]["strain_percent"]["CS"] < s["cases"][0]["strain_percent"]["CS"]
+    for name in ("summary.json", "strains.csv", "slip_strains.png", "cases/posture_3.json",
+                 "fields/posture_3_loaded.vtu", "fields/posture_3.pvd", "fields/posture_3_bones.vtu"):
+        assert (tmp_path / name).exists(), name
+
+
+def test_fe_study_without_fem_section_is_a_config_error(tmp_path):
+    cfg_file = tmp_path / "no_fem.yaml"
+    cfg_file.write_text("extends: " + os.path.join(CONFIGS, "finger.yaml") + "\nfem: null\n"
+                        "study: {type: fe_strain, tendon_forces_N: {EDC: 1}, postures: [{name: a, posture_deg: {}}]}\n")
+    with pytest.raises(cosim.ConfigError, match="needs the fem section"):
+        cosim.load_config(str(cfg_file))
