@@ -356,9 +356,9 @@ def test_apparatus_force_and_moment_balance_at_convergence(coarse):
     F_reactions = (f_springs.sum(axis=0) + f_contact.sum(axis=0)
                    + sum(f.sum(axis=0) for _, f in guides.values()))
     err_F = float(np.linalg.norm(F_reactions - F_applied) / np.linalg.norm(F_applied))
-    # exact bookkeeping: the imbalance is minus the sum of the nodal residuals
+    # exact bookkeeping: the imbalance equals the sum of the nodal residuals (internal forces cancel)
     r_sum = pot.residual[model.dofs].sum(axis=0)
-    err_bookkeeping = float(np.linalg.norm(F_reactions - F_applied + r_sum) / np.linalg.norm(F_applied))
+    err_bookkeeping = float(np.linalg.norm(F_reactions - F_applied - r_sum) / np.linalg.norm(F_applied))
 
     # moments about the MCP centre (world origin is the metacarpal base; any point will do)
     c = np.array([model.anatomy.metacarpal.length, 0.0, 0.0])
