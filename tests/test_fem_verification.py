@@ -31,7 +31,7 @@ What is checked (measured errors are printed; run ``pytest -s`` to see them):
 4. Tension-only springs carry nothing in compression in the apparatus, and a rigid rotation
    of the whole apparatus mesh is strain- and stress-free.
 5. (slow) Mesh refinement of the slip strains of Eq. 1 at posture 3 of Table 2: currently
-   fails (4 % and 11 % between 1.0 and 0.75 mm), marked ``xfail(strict=True)`` with the numbers.
+   fails (5.5 % and 9.6 % between 1.0 and 0.75 mm), marked ``xfail(strict=True)`` with the numbers.
 """
 from __future__ import annotations
 
@@ -516,9 +516,9 @@ POSTURE_3 = {"mcp": 0.0, "pip": np.radians(45.0), "dip": np.radians(30.0)}
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "slip strains are not mesh-converged to 2 %: posture 3 (MCP 0/PIP 45/DIP 30 deg), EDC 11.8 N, "
-    "mesh 1.5/1.0/0.75 mm gave CS 7.761e-3/7.476e-3/7.788e-3 and TS 3.693e-3/3.562e-3/3.969e-3, "
-    "change between the two finest CS 4.2 %, TS 11.4 % (2.0 mm: CS 6.914e-3, TS 2.493e-3); not "
-    "monotonic. Mesh-dependent model definitions contribute: the bonded insertion sets take the nodes "
+    "mesh 1.5/1.0/0.75 mm gave CS 7.538e-3/7.154e-3/7.549e-3 and TS 3.745e-3/3.628e-3/3.976e-3, "
+    "change between the two finest CS 5.5 %, TS 9.6 % (with the 150 N/mm C2 contact; before it "
+    "4.2 % / 11.4 %); not monotonic. Mesh-dependent model definitions contribute: the bonded insertion sets take the nodes "
     "within INSERTION_BAND = 2 mm of the insertion line, so the bonded length snaps to floor(2 mm / h) h "
     "(CS 1.33/2/2 mm, TS 1.5/2/1.5 mm at 1.5/1.0/0.75 mm), the sagittal band anchor is one element "
     "wide; but at equal bonded lengths (1.0 vs 0.75 mm for CS) the change is still 4 %. Not the "
