@@ -177,7 +177,11 @@ def pattern_polygons(anatomy, geometry) -> dict[str, list[np.ndarray]]:
             "lateral_bands": [tendon(-1), tendon(1), band(-1), band(1)],
             "sagittal_band": [hood],
             "central_slip": [_rect(lm["cs_start"], lm["cs_end"], -cb, cb)],
-            "terminal_slip": [_rect(lm["ts_start"], lm["ts_end"], -ts, ts)]}
+            "terminal_slip": [_rect(lm["ts_start"], lm["ts_end"], -ts, ts)],
+            # the bonded insertion zones: the mesh follows their proximal edges, so the bonded
+            # length is INSERTION_BAND whatever the element size
+            "zones": [_rect(lm["cs_end"] - INSERTION_BAND, lm["cs_end"], -cb, cb),
+                      _rect(lm["ts_end"] - INSERTION_BAND, lm["ts_end"], -ts, ts)]}
 
 
 def _check_geometry(anatomy, geometry) -> None:
@@ -208,7 +212,9 @@ def _gmsh_half_pattern(polygons: dict, size: float):
         gmsh.model.add("extensor_pattern")
         occ = gmsh.model.occ
         pieces = [_occ_region(occ, polygons[name]) for name in REGIONS]
-        _, pieces_map = occ.fragment([dt for p in pieces for dt in p], [])
+        # zones (inside regions) whose edges the mesh must follow, e.g. the insertion zones
+        zones = [_occ_region(occ, [poly]) for poly in polygons.get("zones", [])]
+        _, pieces_map = occ.fragment([dt for p in pieces + zones for dt in p], [])
         occ.synchronize()
         owner, k = {}, 0
         for name, p in zip(REGIONS, pieces):

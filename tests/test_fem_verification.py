@@ -31,7 +31,7 @@ What is checked (measured errors are printed; run ``pytest -s`` to see them):
 4. Tension-only springs carry nothing in compression in the apparatus, and a rigid rotation
    of the whole apparatus mesh is strain- and stress-free.
 5. (slow) Mesh refinement of the slip strains of Eq. 1 at posture 3 of Table 2: currently
-   fails (5.5 % and 9.6 % between 1.0 and 0.75 mm), marked ``xfail(strict=True)`` with the numbers.
+   fails for the central slip (3.6 % between 1.0 and 0.75 mm; TS 0.6 %), marked ``xfail(strict=True)``.
 """
 from __future__ import annotations
 
@@ -515,15 +515,11 @@ POSTURE_3 = {"mcp": 0.0, "pip": np.radians(45.0), "dip": np.radians(30.0)}
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "slip strains are not mesh-converged to 2 %: posture 3 (MCP 0/PIP 45/DIP 30 deg), EDC 11.8 N, "
-    "mesh 1.5/1.0/0.75 mm gave CS 7.538e-3/7.154e-3/7.549e-3 and TS 3.745e-3/3.628e-3/3.976e-3, "
-    "change between the two finest CS 5.5 %, TS 9.6 % (with the 150 N/mm C2 contact; before it "
-    "4.2 % / 11.4 %); not monotonic. Mesh-dependent model definitions contribute: the bonded insertion sets take the nodes "
-    "within INSERTION_BAND = 2 mm of the insertion line, so the bonded length snaps to floor(2 mm / h) h "
-    "(CS 1.33/2/2 mm, TS 1.5/2/1.5 mm at 1.5/1.0/0.75 mm), the sagittal band anchor is one element "
-    "wide; but at equal bonded lengths (1.0 vs 0.75 mm for CS) the change is still 4 %. Not the "
-    "through-thickness layers (layers=2 moves CS by 1-2 %) nor the load path (4 or 8 posture/force "
-    "steps agree to 1e-9)"))
+    "slip strains are not yet mesh-converged to 2 % for the central slip: posture 3 (MCP 0/PIP 45/"
+    "DIP 30 deg), EDC 11.8 N, mesh 1.5/1.0/0.75 mm gives CS 6.484e-3/7.405e-3/7.668e-3 (change "
+    "between the two finest 3.6 %, now monotonic) and TS 3.490e-3/3.623e-3/3.645e-3 (0.6 %), with "
+    "the mesh following the insertion zones. Remaining mesh-dependent definitions: the sagittal "
+    "band anchor is one element wide, contact penalty and spring stiffness are per node"))
 def test_slip_strains_converge_under_mesh_refinement():
     from fem.outputs import slip_strains
     from fem.solve import solve_posture
