@@ -24,7 +24,7 @@ import numpy as np
 
 from .schema import Boolean, Nested, Number, Vector, setting
 
-__all__ = ["Segment", "Joint", "Anatomy", "SEGMENTS", "JOINTS", "FLEXION_JOINTS", "posture_vector",
+__all__ = ["Segment", "Joint", "Anatomy", "SEGMENTS", "JOINTS",
            "segment_poses", "joint_axes", "rotation_about", "DISTAL_SEGMENTS"]
 
 #: The chain, proximal to distal: (joint name, parent segment, child segment).
@@ -35,7 +35,6 @@ JOINTS: tuple[tuple[str, str, str], ...] = (
     ("dip", "middle", "distal"),
 )
 SEGMENTS: tuple[str, ...] = ("metacarpal", "proximal", "middle", "distal")
-FLEXION_JOINTS: tuple[str, ...] = ("mcp", "pip", "dip")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -129,15 +128,6 @@ class Anatomy:
         if self.fingertip is not None and self.fingertip[0] <= 0:
             yield ("fingertip_mm", [1e3 * v for v in self.fingertip],
                    "the fingertip must lie distal to the DIP", "x > 0")
-
-
-def posture_vector(anatomy: Anatomy, posture: dict[str, float]) -> np.ndarray:
-    """Angles of the free joints [rad], in :meth:`Anatomy.free_joints` order.
-
-    Joints missing from ``posture`` are at 0; locked joints must not be given a
-    different angle than their lock.
-    """
-    return np.array([posture.get(j, 0.0) for j in anatomy.free_joints()])
 
 
 def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from cosim.anatomy import DISTAL_SEGMENTS, Anatomy, joint_axes, segment_poses
+from cosim.anatomy import DISTAL_SEGMENTS, SEGMENTS, Anatomy, joint_axes, segment_poses
 from .config import REGIONS, FemConfig
 from .contact import Capsule, bone_capsules, contact_terms
 from .forms import assemble_svk, lame
@@ -252,7 +252,6 @@ def joint_moments(model: FEModel, pot: Potential, u: np.ndarray, posture: dict) 
     axes = joint_axes(model.anatomy, posture)
     x = node_positions(model, u)
     s = model.springs
-    from cosim.anatomy import SEGMENTS
     out = {}
     for j in model.joints:
         centre, axis = axes[j]

@@ -192,7 +192,7 @@ def equilibrium_fiber_length(ms: MuscleSet, activation: np.ndarray, mt_length: n
         if ms.rigid_tendon[i]:
             out[i] = rigid_fiber_length(ms, mt_length)[i]
             continue
-        sub = _single(ms, i)
+        sub = subset(ms, i)
         lmt = np.array([mt_length[i]])
 
         def residual(lm: float) -> float:
@@ -217,7 +217,7 @@ def activation_for_force(ms: MuscleSet, index: int, force: float, mt_length: flo
 
     Raises ValueError when no activation in [a_min, 1] can produce it.
     """
-    sub = _single(ms, index)
+    sub = subset(ms, index)
     f0 = float(sub.max_isometric_force[0])
     if sub.rigid_tendon[0]:
         lm = rigid_fiber_length(sub, np.array([mt_length]))
@@ -248,7 +248,3 @@ def subset(ms: MuscleSet, index) -> MuscleSet:
         "max_isometric_force", "optimal_fiber_length", "tendon_slack_length", "pennation_angle",
         "rigid_tendon", "thickness", "min_fiber_length")}
     return replace(ms, names=tuple(ms.names[i] for i in idx), **arrays)
-
-
-def _single(ms: MuscleSet, i: int) -> MuscleSet:
-    return subset(ms, i)

@@ -53,7 +53,6 @@ def test_contact_derivatives_are_exact(iso_config):
     poses = _poses(a, (0.3, 0.6, 0.2))
     caps = (Capsule("proximal", a.proximal.length, 0.004),)
     R, p = poses["proximal"]
-    rng = np.random.default_rng(0)
     for local in ([0.02, 0.001, 0.0035], [-0.001, 0.0, 0.0038], [0.044, 0.002, 0.003]):
         x = R @ np.array(local) + p
         t = contact_terms(x[None], poses, caps, 5e4)
@@ -68,7 +67,6 @@ def test_contact_derivatives_are_exact(iso_config):
             assert fd == pytest.approx(t.hessian[0][:, i], rel=1e-4, abs=1e-2)
     far = contact_terms(np.array([[0.0, 0.0, 0.05]]), poses, caps, 5e4)
     assert far.energy == 0.0 and far.max_penetration == 0.0
-    assert rng is not None
 
 
 def test_contact_pushes_out_along_the_normal(iso_config):
