@@ -60,9 +60,10 @@ def _cross_checks(cfg: Config):
     drives: list[tuple[str, Any]] = []
     if cases is not None:
         for i, case in enumerate(cases):
-            postures.append((f"study.cases[{i}].posture_deg", case.posture))
+            if hasattr(case, "posture"):
+                postures.append((f"study.cases[{i}].posture_deg", case.posture))
             drives.append((f"study.cases[{i}].muscles", case.muscles))
-            for j, rm in enumerate(case.replace_muscles):
+            for j, rm in enumerate(getattr(case, "replace_muscles", ())):
                 if rm not in muscles:
                     yield (f"study.cases[{i}].replace_muscles[{j}]", rm, "no such muscle",
                            ", ".join(muscles))
@@ -70,7 +71,12 @@ def _cross_checks(cfg: Config):
                 yield ("study.cases", [c.name for c in cases], "case names must be unique", "")
     for i, named in enumerate(getattr(study, "postures", ()) or ()):
         postures.append((f"study.postures[{i}].posture_deg", named.posture))
-    if hasattr(study, "tendon_forces") and cfg.fem is None:
+    if hasattr(study, "posture"):
+        postures.append(("study.posture_deg", study.posture))
+    for muscle in getattr(study, "fe_tendons", {}):
+        if muscle not in muscles:
+            yield (f"study.fe_tendons.{muscle}", muscle, "no such muscle", ", ".join(muscles))
+    if (hasattr(study, "tendon_forces") or hasattr(study, "fe_tendons")) and cfg.fem is None:
         yield ("fem", None, "this study needs the fem section (extend configs/finger.yaml)", "section FemConfig")
     if hasattr(study, "initial_posture"):
         postures.append(("study.initial_posture_deg", study.initial_posture))

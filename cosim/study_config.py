@@ -5,9 +5,11 @@ from dataclasses import dataclass
 from typing import Iterator
 
 from .anatomy import JOINTS
+from .coupling.config import CouplingConfig, SurrogateConfig
 from .schema import Boolean, FilePath, Mapping, Nested, Number, Sequence, Table, Text, setting
 
-__all__ = ["MuscleDrive", "IsometricCase", "IsometricStudy", "ForwardStudy", "STUDY_TYPES"]
+__all__ = ["MuscleDrive", "IsometricCase", "IsometricStudy", "ForwardStudy", "FeStrainStudy",
+           "CosimCase", "CosimIsometricStudy", "CosimForwardStudy", "STUDY_TYPES"]
 
 _JOINT_NAMES = tuple(j for j, _, _ in JOINTS)
 
@@ -109,5 +111,71 @@ class FeStrainStudy:
                                      doc="stop the run, or record the posture as failed and go on")
 
 
+#: Muscles the FE apparatus stands in for, and the tendon end each pulls on (seed 001, 2.4:
+#: "muscle forces developed for the EI muscle are applied to the same actuator as for the EDC").
+DEFAULT_FE_TENDONS = {"EDC": "EDC", "EI": "EDC", "FPI": "FPI", "LUM": "LUM"}
+_FE_TENDON_DOC = ("muscles the FE apparatus represents -> its tendon end (EDC, FPI, LUM); in the MBD "
+                  "finger their torques are replaced by the apparatus's joint moments")
+
+
+def _check_fe_tendons(mapping) -> Iterator[tuple]:
+    for muscle, end in mapping.items():
+        if end not in ("EDC", "FPI", "LUM"):
+            yield (f"fe_tendons.{muscle}", end, "no such tendon end of the apparatus", "EDC, FPI, LUM")
+
+
+@dataclass(frozen=True, kw_only=True)
+class CosimCase:
+    name: str = setting(Text(), doc="case name (used in outputs)")
+    muscles: object = setting(Mapping(Nested(MuscleDrive)), factory=dict,
+                              doc="drives by muscle name; other muscles get zero excitation")
+
+
+@dataclass(frozen=True, kw_only=True)
+class CosimIsometricStudy:
+    """Held fingertip; the FE apparatus replaces its muscles in the MBD finger (seed 001, 2.4-2.5)."""
+
+    posture: object = setting(Mapping(Number("deg"), keys=_JOINT_NAMES), doc="held posture; missing "
+                              "joints at 0")
+    cases: tuple = setting(Sequence(Nested(CosimCase), min_len=1), doc="cases to run")
+    fe_tendons: object = setting(Mapping(Text()), factory=lambda: dict(DEFAULT_FE_TENDONS), doc=_FE_TENDON_DOC)
+    coupling: CouplingConfig = setting(Nested(CouplingConfig), factory=CouplingConfig,
+                                       doc="coupling scheme of the exchange")
+    duration: float = setting(Number("s", gt=0), 0.5, doc="simulated time of the MBD muscle dynamics")
+    subtract_baseline: bool = setting(Boolean(), True, doc="subtract the unloaded fingertip force (MBD) "
+                                      "and the passive FE run, as the load cell was zeroed")
+    steady_tolerance: float = setting(Number(gt=0), 0.005, doc="as in mbd_isometric")
+    reference_file: str | None = setting(FilePath(), None, optional=True,
+                                         doc="published fingertip dataset; null uses the packaged "
+                                         "cosim/data/jadelis2023_fingertip.yaml")
+    write_fields: bool = setting(Boolean(), True, doc="write the FE fields (VTU) of each case")
+
+    def _check(self) -> Iterator[tuple]:
+        yield from _check_fe_tendons(self.fe_tendons)
+
+
+@dataclass(frozen=True, kw_only=True)
+class CosimForwardStudy:
+    """Free movement: the MBD finger moves, the FE apparatus gives its joint moments per window."""
+
+    name: str = setting(Text(), "cosim_forward", doc="run name")
+    initial_posture: object = setting(Mapping(Number("deg"), keys=_JOINT_NAMES),
+                                      doc="initial joint angles (at rest)")
+    muscles: object = setting(Mapping(Nested(MuscleDrive)), factory=dict, doc="drives by muscle name")
+    duration: float = setting(Number("s", gt=0), doc="simulated time")
+    window: float = setting(Number("s", gt=0), 0.01, doc="coupling window (time between exchanges)")
+    fe_tendons: object = setting(Mapping(Text()), factory=lambda: dict(DEFAULT_FE_TENDONS), doc=_FE_TENDON_DOC)
+    coupling: CouplingConfig = setting(Nested(CouplingConfig), factory=CouplingConfig,
+                                       doc="coupling scheme per window")
+    surrogate: SurrogateConfig = setting(Nested(SurrogateConfig), factory=SurrogateConfig,
+                                         doc="optional surrogate of the FE joint moments")
+
+    def _check(self) -> Iterator[tuple]:
+        yield from _check_fe_tendons(self.fe_tendons)
+        if self.window > self.duration:
+            yield ("window_s", self.window, "the window is longer than the run", f"<= {self.duration}")
+
+
 STUDY_TYPES: dict[str, type] = {"mbd_isometric": IsometricStudy, "mbd_forward": ForwardStudy,
-                                "fe_strain": FeStrainStudy}
+                                "fe_strain": FeStrainStudy, "cosim_isometric": CosimIsometricStudy,
+                                "cosim_forward": CosimForwardStudy}

@@ -33,6 +33,7 @@ class ForwardResult:
     q: np.ndarray            # (T, nq)
     v: np.ndarray            # (T, nq)
     activation: np.ndarray   # (T, n)
+    fiber_length: np.ndarray  # (T, n)
     force: np.ndarray        # (T, n)
     success: bool
     message: str
@@ -43,11 +44,16 @@ def simulate_forward(model: FingerModel, data: FingerData, q0: np.ndarray, drive
                      duration: float, external_torque: Callable[[float, np.ndarray, np.ndarray], np.ndarray]
                      | None = None, undriven_act: bool = True, v0: np.ndarray | None = None,
                      initial_activation: np.ndarray | None = None,
-                     initial_fiber_length: np.ndarray | None = None) -> ForwardResult:
-    """Integrate the free finger from rest at ``q0`` for ``duration`` seconds.
+                     initial_fiber_length: np.ndarray | None = None, t0: float = 0.0,
+                     replace_muscles: tuple[str, ...] = ()) -> ForwardResult:
+    """Integrate the free finger from ``q0`` (at rest unless ``v0``) over [t0, t0 + duration].
 
     ``external_torque(t, q, v)`` adds joint torques [N m] (for example the FE
-    model's apparatus moments in a cosimulation window).
+    model's apparatus moments in a cosimulation window). ``replace_muscles``
+    keep their dynamics and forces (the cosimulation hands those to the FE
+    model) but apply no joint torque: the external torque stands in for them.
+    Starting at ``t0`` with a given state continues an earlier run (drives are
+    functions of absolute time).
     """
     ms = model.muscles
     n, nq = ms.n, model.nq
@@ -60,6 +66,7 @@ def simulate_forward(model: FingerModel, data: FingerData, q0: np.ndarray, drive
     lm0 = (equilibrium_fiber_length(ms, a0, lmt0) if initial_fiber_length is None
            else np.asarray(initial_fiber_length, float))
     y0 = np.concatenate([q0, np.zeros(nq) if v0 is None else v0, a0, lm0])
+    torque_mask = np.array([nm not in replace_muscles for nm in ms.names], float)
     pm, pd = model.pin_model, data.pin_data
     counter = {"rhs": 0}
 
@@ -70,7 +77,7 @@ def simulate_forward(model: FingerModel, data: FingerData, q0: np.ndarray, drive
         q, v, a, lm = split(y)
         lmt, R = lengths_and_moment_arms(model, data, q)
         dadt, dlm, f = muscle_dynamics(ms, drives, t, a, lm, lmt, -R @ v)
-        tau = R.T @ f + passive_joint_torques(model, q, v)
+        tau = R.T @ (f * torque_mask) + passive_joint_torques(model, q, v)
         if external_torque is not None:
             tau = tau + external_torque(t, q, v)
         return dadt, dlm, f, tau
@@ -83,12 +90,12 @@ def simulate_forward(model: FingerModel, data: FingerData, q0: np.ndarray, drive
         return np.concatenate([v, acc, dadt, dlm])
 
     t_eval = np.arange(0.0, duration + 0.5 * icfg.output_interval, icfg.output_interval)
-    t_eval = t_eval[t_eval <= duration]
-    sol = solve_ivp(rhs, (0.0, duration), y0, method=icfg.method, rtol=icfg.rtol, atol=icfg.atol,
+    t_eval = t0 + np.append(t_eval[t_eval < duration - 1e-12], duration)
+    sol = solve_ivp(rhs, (t0, t0 + duration), y0, method=icfg.method, rtol=icfg.rtol, atol=icfg.atol,
                     max_step=icfg.max_step, t_eval=t_eval)
     Y = sol.y.T
     forces = np.array([evaluate(t, y)[2] for t, y in zip(sol.t, Y)])
     log.info("forward dynamics: %s after %d rhs evaluations", sol.message, counter["rhs"])
     return ForwardResult(t=sol.t, q=Y[:, :nq], v=Y[:, nq:2 * nq], activation=Y[:, 2 * nq:2 * nq + n],
-                         force=forces, success=bool(sol.success), message=str(sol.message),
+                         fiber_length=Y[:, 2 * nq + n:], force=forces, success=bool(sol.success), message=str(sol.message),
                          info={"rhs_evaluations": counter["rhs"]})

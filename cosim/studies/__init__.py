@@ -18,6 +18,10 @@ def runner_for(kind: str) -> Callable:
         from .mbd_forward import run
     elif kind == "fe_strain":
         from .fe_strain import run
+    elif kind == "cosim_isometric":
+        from .cosim_isometric import run
+    elif kind == "cosim_forward":
+        from .cosim_forward import run
     else:  # the schema only lets registered types through
         raise KeyError(kind)
     return run

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plot_sagittal_forces"]
+__all__ = ["plot_sagittal_forces", "plot_slip_strains", "plot_force_magnitudes"]
 
 
 def plot_sagittal_forces(path: str, forces_distal: dict, *, title: str = "",
@@ -74,6 +74,33 @@ def plot_slip_strains(path: str, cases: list[dict], published: dict, measured: d
         ax.set_ylabel(f"{key} strain [%]")
         ax.set_title({"CS": "central slip", "TS": "terminal slip"}[key])
         ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_force_magnitudes(path: str, records: list[dict]) -> None:
+    """Fingertip force magnitudes per muscle (cf. Fig. 4 of seed 001): experiment, the
+    reference study's OpenSim and cosimulation, and ours (MBD alone and cosimulated)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    series = [("experiment (Qiu 2014)", lambda r: r.get("experimental", {}).get("magnitude_N")),
+              ("reference OpenSim", lambda r: r.get("reference", {}).get("opensim_magnitude_N")),
+              ("reference cosimulation", lambda r: r.get("reference", {}).get("cosimulation_magnitude_N")),
+              ("ours, MBD alone", lambda r: r["mbd_only"]["magnitude_N"]),
+              ("ours, cosimulated", lambda r: r["cosimulated"]["magnitude_N"])]
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    x = np.arange(len(records))
+    width = 0.8 / len(series)
+    for k, (label, get) in enumerate(series):
+        values = [get(r) if get(r) is not None else np.nan for r in records]
+        ax.bar(x - 0.4 + (k + 0.5) * width, values, width, label=label)
+    ax.set_xticks(x, [r["name"] for r in records])
+    ax.set_ylabel("fingertip force magnitude [N]")
+    ax.set_title("Each muscle alone at 10 % of its maximum isometric force", fontsize=10)
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -1,0 +1,93 @@
+"""What stands in for the represented muscles: the apparatus protocol and the FE implementation.
+
+The protocol is the whole contract of a custom coupling partner. Each
+evaluation receives
+
+* ``posture``: joint angles [rad] by joint name (the shared anatomy's free joints),
+* ``tendon_forces``: forces [N] at the apparatus's tendon ends by tendon name
+  (``EDC``, ``FPI``, ``LUM``; the EI pulls on the EDC end),
+
+and returns the joint moments [N m] the apparatus exerts about each joint
+axis on the bones distal to it (flexion positive), with the moments of the
+same posture at zero tendon force subtracted (the reference study's passive
+run). :class:`FeApparatus` answers with the FE model; anything with a
+``joint_moments`` method of that signature can replace it (see the README).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Mapping, Protocol, runtime_checkable
+
+import numpy as np
+
+from ..errors import ConvergenceError
+
+__all__ = ["Apparatus", "FeApparatus", "ApparatusStats", "tendon_forces_of"]
+
+
+@runtime_checkable
+class Apparatus(Protocol):
+    def joint_moments(self, posture: Mapping[str, float],
+                      tendon_forces: Mapping[str, float]) -> Mapping[str, float]:
+        """Joint moments [N m] (flexion positive) for joint angles [rad] and tendon forces [N]."""
+        ...
+
+
+def tendon_forces_of(muscle_forces: Mapping[str, float], fe_tendon: Mapping[str, str]) -> dict[str, float]:
+    """Forces at the apparatus's tendon ends from muscle forces (muscles sharing an end add up)."""
+    out: dict[str, float] = {}
+    for muscle, force in muscle_forces.items():
+        end = fe_tendon[muscle]
+        out[end] = out.get(end, 0.0) + float(force)
+    return out
+
+
+@dataclass
+class ApparatusStats:
+    solves: int = 0
+    newton_iterations: int = 0
+    wall_time_s: float = 0.0
+    records: list = field(default_factory=list)   # per solve: posture, forces, iterations, time
+
+
+class FeApparatus:
+    """The FE extensor apparatus as a coupling partner (one solve from rest per evaluation).
+
+    Each evaluation solves the posture ramp and then the force ramp
+    (:func:`fem.solve.solve_posture`); the moments of the unloaded state at the
+    end of the posture ramp are the passive run that is subtracted. A solve that
+    does not converge raises :class:`cosim.errors.ConvergenceError` with the
+    solver's message (step, posture, residual).
+    """
+
+    def __init__(self, model, keep_solutions: bool = False):
+        self.model = model
+        self.stats = ApparatusStats()
+        self.keep_solutions = keep_solutions
+        self.solutions: list = []
+
+    def joint_moments(self, posture: Mapping[str, float],
+                      tendon_forces: Mapping[str, float]) -> dict[str, float]:
+        from fem.outputs import state_report
+        from fem.solve import solve_posture
+        joints = self.model.joints
+        forces = {k: float(v) for k, v in tendon_forces.items() if abs(v) > 0.0}
+        if not forces:
+            return {j: 0.0 for j in joints}
+        start = time.perf_counter()
+        sol = solve_posture(self.model, {j: float(posture.get(j, 0.0)) for j in joints}, forces)
+        elapsed = time.perf_counter() - start
+        self.stats.solves += 1
+        self.stats.newton_iterations += sol.newton_iterations
+        self.stats.wall_time_s += elapsed
+        self.stats.records.append({"posture_deg": {j: float(np.degrees(posture.get(j, 0.0))) for j in joints},
+                                   "tendon_forces_N": forces, "converged": sol.converged,
+                                   "newton_iterations": sol.newton_iterations, "wall_time_s": elapsed})
+        if not sol.converged:
+            raise ConvergenceError(f"FE apparatus: {sol.message}")
+        if self.keep_solutions:
+            self.solutions.append(sol)
+        loaded = state_report(self.model, sol.u_loaded, sol.posture, sol.tendon_forces)["joint_moments_Nm"]
+        unloaded = state_report(self.model, sol.u_unloaded, sol.posture, {})["joint_moments_Nm"]
+        return {j: loaded[j] - unloaded[j] for j in joints}

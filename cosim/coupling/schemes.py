@@ -1,0 +1,92 @@
+"""Coupling schemes: how one window's exchange between MBD and FE is solved.
+
+A window is a fixed-point problem ``x = H(x)`` on the exchanged data (joint
+moments FE -> MBD and tendon forces MBD -> FE, see :mod:`cosim.coupling.fields`),
+``H`` evaluating both participants once. :class:`SequentialScheme` evaluates it
+once and moves on (explicit, the reference study's one-way workflow);
+:class:`ImplicitScheme` iterates with an acceleration until every convergence
+measure holds, and flags a window that reaches ``max_iterations`` without.
+Both return a :class:`WindowResult` and append one row per iteration to the
+log (window, iteration, each measure's value), written as iterations.csv.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .convergence import Measure
+from .fields import Fields
+
+__all__ = ["WindowResult", "SequentialScheme", "ImplicitScheme", "make_scheme"]
+
+
+@dataclass
+class WindowResult:
+    x: np.ndarray               # accepted scaled vector
+    iterations: int
+    converged: bool
+    residuals: dict = field(default_factory=dict)   # last value of each measure
+    evaluation: object = None   # what H returned with the accepted image (participant states)
+
+
+@dataclass
+class SequentialScheme:
+    """One evaluation per window, no convergence check (explicit coupling)."""
+
+    name: str = "sequential"
+
+    def solve_window(self, operator: Callable[[np.ndarray], tuple[np.ndarray, object]], x0: np.ndarray,
+                     fields: Fields, window: int, log: list) -> WindowResult:
+        x_tilde, state = operator(x0)
+        log.append({"window": window, "iteration": 1, "accepted": True})
+        return WindowResult(x=x_tilde, iterations=1, converged=True, evaluation=state)
+
+
+@dataclass
+class ImplicitScheme:
+    """Fixed-point iterations per window with an acceleration and convergence measures."""
+
+    acceleration: object
+    measures: tuple[Measure, ...]
+    min_iterations: int = 1
+    max_iterations: int = 30
+    name: str = "implicit"
+
+    def solve_window(self, operator: Callable[[np.ndarray], tuple[np.ndarray, object]], x0: np.ndarray,
+                     fields: Fields, window: int, log: list) -> WindowResult:
+        """Iterate from ``x0``; the accepted vector is the last image H(x)."""
+        acc = self.acceleration
+        acc.start_window()
+        slices = fields.slices()
+        scale = fields.scale_vector()
+        x = np.array(x0, float)
+        values: dict[str, float] = {}
+        for k in range(1, self.max_iterations + 1):
+            x_tilde, state = operator(x)
+            r = (x_tilde - x) * scale
+            image = x_tilde * scale
+            values = {m.name: m.value(r[slices[m.field]], image[slices[m.field]]) for m in self.measures}
+            done = k >= self.min_iterations and all(
+                m.met(r[slices[m.field]], image[slices[m.field]]) for m in self.measures)
+            log.append({"window": window, "iteration": k, **values, "accepted": done})
+            if done:
+                acc.end_window()
+                return WindowResult(x=x_tilde, iterations=k, converged=True, residuals=values,
+                                    evaluation=state)
+            x = acc.next(x, x_tilde)
+        acc.end_window()
+        return WindowResult(x=x_tilde, iterations=self.max_iterations, converged=False, residuals=values,
+                            evaluation=state)
+
+
+def make_scheme(cfg) -> SequentialScheme | ImplicitScheme:
+    """The scheme object of a validated ``coupling`` config section."""
+    from .acceleration import make_acceleration
+    from .convergence import measures_from_config
+    if cfg.scheme == "sequential":
+        return SequentialScheme()
+    return ImplicitScheme(acceleration=make_acceleration(cfg.acceleration),
+                          measures=measures_from_config(cfg.convergence),
+                          min_iterations=cfg.min_iterations, max_iterations=cfg.max_iterations)

@@ -1,0 +1,167 @@
+"""Study ``cosim_isometric``: cosimulated fingertip forces against experiment (seed 001, 2.5, Table 4).
+
+Writes per case a JSON record as soon as it is done (cases/NAME.json), the
+coupling log (iterations.csv), the force table (fingertip_forces.csv), plots
+in the style of Figs. 4 and 5 of the reference study, and FE fields; returns
+the summary with the published values beside ours.
+"""
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import asdict
+
+import numpy as np
+
+from mbd.model import build_finger, new_data
+from ..coupling.apparatus import FeApparatus
+from ..coupling.interface import check_frames
+from ..coupling.isometric import FingertipCase, cosimulate_isometric
+from ..coupling.schemes import make_scheme
+from ..datasets import load_published
+from ..errors import ConvergenceError
+from ..results import write_csv, write_json
+
+__all__ = ["run", "direction_matches"]
+
+log = logging.getLogger(__name__)
+
+#: Direction words of the published description -> (F_x sign, F_z sign) in the distal frame.
+_SIGNS = {"proximal": ("x", -1), "distal": ("x", 1), "dorsal": ("z", 1), "volar": ("z", -1)}
+
+
+def direction_matches(words: str, force_distal) -> bool:
+    """Whether a distal-frame force points the way ``words`` says (e.g. "proximal and dorsal")."""
+    ok = True
+    for word in words.replace(",", " ").split():
+        if word in _SIGNS:
+            axis, sign = _SIGNS[word]
+            ok &= sign * force_distal[0 if axis == "x" else 2] > 0
+    return bool(ok)
+
+
+def _percent(ours: float, experimental: float) -> float:
+    return 100.0 * abs(ours - experimental) / experimental
+
+
+def case_record(case: FingertipCase, published: dict) -> dict:
+    """The public per-case record of summary.json."""
+    muscle = next(iter(case.muscle_forces_N), case.name)
+    mags = published.get("magnitude_N", {}).get(muscle, {})
+    words = published.get("direction", {}).get(muscle)
+    rec = {
+        "name": case.name, "muscles": list(case.muscle_forces_N),
+        "cosimulated": {"magnitude_N": case.cosimulated.magnitude_N,
+                        "direction_deg": case.cosimulated.direction_deg,
+                        "force_distal_N": list(case.cosimulated.distal_N)},
+        "mbd_only": {"magnitude_N": case.mbd_only.magnitude_N, "direction_deg": case.mbd_only.direction_deg,
+                     "force_distal_N": list(case.mbd_only.distal_N)},
+        "muscle_forces_N": case.muscle_forces_N, "tendon_forces_N": case.tendon_forces_N,
+        "joint_moments_Nm": case.apparatus_moments_Nm, "mbd_muscle_moments_Nm": case.muscle_moments_Nm,
+        "coupling": {"iterations": case.iterations, "converged": case.converged, "residuals": case.residuals},
+        "static_balance_residual_Nm": case.static_balance_residual_Nm, "steady": case.steady,
+    }
+    if mags:
+        exp = mags["experimental"]
+        rec["experimental"] = {"magnitude_N": exp, "direction": words}
+        rec["reference"] = {"opensim_magnitude_N": mags.get("opensim"),
+                            "cosimulation_magnitude_N": mags.get("cosimulation"),
+                            "cosimulation_percent_error": published.get("percent_error", {}).get(muscle, {})
+                            .get("cosimulation"),
+                            "opensim_percent_error": published.get("percent_error", {}).get(muscle, {})
+                            .get("opensim")}
+        rec["percent_error"] = {"cosimulated": _percent(case.cosimulated.magnitude_N, exp),
+                                "mbd_only": _percent(case.mbd_only.magnitude_N, exp)}
+        ref_err = rec["reference"]["cosimulation_percent_error"]
+        rec["beats_reference"] = (None if ref_err is None
+                                  else bool(rec["percent_error"]["cosimulated"] < ref_err))
+    if words:
+        rec["direction_matches_published"] = {
+            "cosimulated": direction_matches(words, case.cosimulated.distal_N),
+            "mbd_only": direction_matches(words, case.mbd_only.distal_N)}
+    return rec
+
+
+def run(cfg, out_dir: str, progress=None, apparatus=None) -> dict:
+    from fem.model import build_fe_model
+    study = cfg.study
+    model = build_finger(cfg.anatomy, cfg.mbd)
+    data = new_data(model)
+    published = load_published("jadelis2023_fingertip", study.reference_file)
+    fe = None
+    if apparatus is None:
+        fe = build_fe_model(cfg.anatomy, cfg.fem)
+        apparatus = FeApparatus(fe, keep_solutions=study.write_fields)
+    interface = (check_frames(fe, model, data, [study.posture, {}]) if fe is not None
+                 else {"checked": False, "reason": "custom apparatus"})
+    scheme = make_scheme(study.coupling)
+    records, log_rows = [], []
+    for i, case in enumerate(study.cases):
+        res = cosimulate_isometric(model, data, apparatus, scheme, study.posture, case.muscles,
+                                   represented=study.fe_tendons, duration=study.duration,
+                                   subtract_baseline=study.subtract_baseline,
+                                   steady_tolerance=study.steady_tolerance,
+                                   moment_scale=study.coupling.moment_scale,
+                                   force_scale=study.coupling.force_scale, name=case.name)
+        rec = case_record(res, published)
+        if isinstance(apparatus, FeApparatus) and apparatus.stats.records:
+            rec["fe"] = apparatus.stats.records[-1]
+        records.append(rec)
+        log_rows += [{"case": case.name, **row} for row in res.log]
+        write_json(os.path.join(out_dir, "cases", f"{case.name}.json"), rec)
+        if fe is not None and study.write_fields and apparatus.solutions:
+            from fem.outputs import write_fields
+            write_fields(fe, apparatus.solutions.pop(), os.path.join(out_dir, "fields"), case.name)
+        if progress:
+            progress(i + 1, len(study.cases), case.name)
+        if not res.converged:
+            log.error("case %s: coupling did not converge in %d iterations", case.name, res.iterations)
+            if study.coupling.on_nonconvergence == "stop":
+                raise ConvergenceError(f"case {case.name}: coupling did not converge in {res.iterations} "
+                                       "iterations")
+    _write_tables(out_dir, records, log_rows)
+    _plots(out_dir, records)
+    errors = {r["name"]: r["percent_error"]["cosimulated"] for r in records if "percent_error" in r}
+    summary = {"study": "cosim_isometric", "posture_deg": {j: float(np.degrees(a)) for j, a in study.posture.items()},
+               "scheme": scheme.name, "cases": records, "interface": interface,
+               "all_converged": all(r["coupling"]["converged"] for r in records),
+               "all_steady": all(r["steady"] for r in records),
+               "max_percent_error": max(errors.values()) if errors else None,
+               "directions_match_published": all(r.get("direction_matches_published", {}).get("cosimulated", True)
+                                                 for r in records),
+               "published": {"source": published.get("source"), "posture_note": published.get("posture_note")}}
+    if isinstance(apparatus, FeApparatus):
+        summary["fe"] = {k: v for k, v in asdict(apparatus.stats).items() if k != "records"}
+    return summary
+
+
+def _write_tables(out_dir: str, records: list[dict], log_rows: list[dict]) -> None:
+    header = ["case", "cosim_magnitude_N", "cosim_direction_deg", "mbd_magnitude_N", "mbd_direction_deg",
+              "experimental_magnitude_N", "cosim_percent_error", "mbd_percent_error",
+              "reference_cosim_magnitude_N", "reference_cosim_percent_error", "M_mcp_Nm", "M_pip_Nm", "M_dip_Nm"]
+    rows = []
+    for r in records:
+        m = r["joint_moments_Nm"]
+        rows.append([r["name"], r["cosimulated"]["magnitude_N"], r["cosimulated"]["direction_deg"],
+                     r["mbd_only"]["magnitude_N"], r["mbd_only"]["direction_deg"],
+                     r.get("experimental", {}).get("magnitude_N", ""),
+                     r.get("percent_error", {}).get("cosimulated", ""), r.get("percent_error", {}).get("mbd_only", ""),
+                     r.get("reference", {}).get("cosimulation_magnitude_N", ""),
+                     r.get("reference", {}).get("cosimulation_percent_error", ""),
+                     m.get("mcp", ""), m.get("pip", ""), m.get("dip", "")])
+    write_csv(os.path.join(out_dir, "fingertip_forces.csv"), header, rows)
+    keys = sorted({k for row in log_rows for k in row} - {"case", "window", "iteration", "accepted"})
+    write_csv(os.path.join(out_dir, "iterations.csv"), ["case", "window", "iteration", *keys, "accepted"],
+              ([row["case"], row["window"], row["iteration"], *[row.get(k, "") for k in keys], row["accepted"]]
+               for row in log_rows))
+
+
+def _plots(out_dir: str, records: list[dict]) -> None:
+    from .plots import plot_force_magnitudes, plot_sagittal_forces
+    plot_force_magnitudes(os.path.join(out_dir, "fingertip_magnitudes.png"), records)
+    vectors = {}
+    for r in records:
+        vectors[f"{r['name']} cosim"] = r["cosimulated"]["force_distal_N"]
+        vectors[f"{r['name']} MBD"] = r["mbd_only"]["force_distal_N"]
+    plot_sagittal_forces(os.path.join(out_dir, "fingertip_vectors.png"), vectors,
+                         title="Fingertip forces, distal phalanx sagittal plane (cf. Fig. 5)")
