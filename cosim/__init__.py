@@ -7,6 +7,13 @@ Python API::
                             overrides=["mbd.muscles.EDC.max_isometric_force_N=40"])
     summary = cosim.run(cfg, "out")
 
+A custom apparatus (anything with ``joint_moments(posture, tendon_forces)``,
+see :mod:`cosim.coupling.apparatus`) replaces the FE model in the cosimulation
+studies: ``cosim.run(cfg, "out", apparatus=MyApparatus())``. The typed
+building blocks are :func:`cosimulate_isometric` (-> ``FingertipCase``),
+:func:`cosimulate_forward` (-> ``ForwardCosimResult``), :func:`make_scheme`,
+:class:`FeApparatus` and :class:`SurrogateApparatus`.
+
 The package namespace is light: the config machinery and the solvers load on
 first use, so ``fem`` and ``mbd`` can import ``cosim.schema`` without a cycle.
 """
@@ -14,18 +21,27 @@ from __future__ import annotations
 
 from .errors import ConfigError, ConvergenceError, CosimError
 
-__all__ = ["Config", "load_config", "config_hash", "run", "CosimError", "ConfigError",
-           "ConvergenceError"]
+_LAZY = {"Config": "config", "load_config": "config", "config_hash": "config",
+         "Apparatus": "coupling.apparatus", "FeApparatus": "coupling.apparatus",
+         "SurrogateApparatus": "coupling.surrogate", "make_scheme": "coupling.schemes",
+         "cosimulate_isometric": "coupling.isometric", "FingertipCase": "coupling.isometric",
+         "cosimulate_forward": "coupling.forward", "ForwardCosimResult": "coupling.forward"}
+
+__all__ = ["run", "CosimError", "ConfigError", "ConvergenceError", *_LAZY]
 
 
-def run(cfg, out_dir: str, progress=None) -> dict:
-    """Run ``cfg``'s study and write its results under ``out_dir``; returns the summary."""
+def run(cfg, out_dir: str, progress=None, apparatus=None) -> dict:
+    """Run ``cfg``'s study and write its results under ``out_dir``; returns the summary.
+
+    ``apparatus``: a custom coupling partner for the cosimulation studies (in
+    place of the FE model).
+    """
     from .runner import run_study
-    return run_study(cfg, out_dir, progress)
+    return run_study(cfg, out_dir, progress, apparatus=apparatus)
 
 
 def __getattr__(name: str):
-    if name in ("Config", "load_config", "config_hash"):
-        from . import config
-        return getattr(config, name)
+    if name in _LAZY:
+        from importlib import import_module
+        return getattr(import_module(f".{_LAZY[name]}", __name__), name)
     raise AttributeError(f"module 'cosim' has no attribute {name!r}")

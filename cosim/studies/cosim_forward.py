@@ -1,0 +1,122 @@
+"""Study ``cosim_forward``: free movement with the FE apparatus in place of its muscles.
+
+Writes trajectory.csv (angles, velocities, muscle forces, applied apparatus
+moments), iterations.csv (one row per coupling iteration: window, iteration,
+each convergence measure), convergence.csv (one row per window), plots, and
+the summary with iteration counts, FE solves and the surrogate's report.
+"""
+from __future__ import annotations
+
+import logging
+import os
+
+import numpy as np
+
+from mbd.model import build_finger, new_data, q_from_posture
+from ..coupling.apparatus import FeApparatus
+from ..coupling.forward import cosimulate_forward
+from ..coupling.interface import check_frames
+from ..coupling.schemes import make_scheme
+from ..coupling.surrogate import SurrogateApparatus
+from ..errors import ConvergenceError
+from ..results import write_csv
+
+__all__ = ["run"]
+
+log = logging.getLogger(__name__)
+
+
+def run(cfg, out_dir: str, progress=None, apparatus=None) -> dict:
+    study = cfg.study
+    model = build_finger(cfg.anatomy, cfg.mbd)
+    data = new_data(model)
+    fe_apparatus = None
+    interface = {"checked": False, "reason": "custom apparatus"}
+    if apparatus is None:
+        from fem.model import build_fe_model
+        fe = build_fe_model(cfg.anatomy, cfg.fem)
+        fe_apparatus = apparatus = FeApparatus(fe)
+        interface = check_frames(fe, model, data, [study.initial_posture, {}])
+    surrogate = None
+    if study.surrogate.enabled:
+        tendons = tuple(sorted(set(study.fe_tendons.values())))
+        surrogate = apparatus = SurrogateApparatus(apparatus, model.joint_names, tendons, study.surrogate)
+    scheme = make_scheme(study.coupling)
+    q0 = q_from_posture(model, study.initial_posture)
+    res = cosimulate_forward(model, data, apparatus, scheme, q0, study.muscles, duration=study.duration,
+                             window=study.window, represented=study.fe_tendons,
+                             moment_scale=study.coupling.moment_scale, force_scale=study.coupling.force_scale,
+                             stop_on_nonconvergence=study.coupling.on_nonconvergence == "stop",
+                             verify=surrogate.verify if surrogate else None, progress=progress)
+    _write(out_dir, model, res)
+    joints = model.joint_names
+    iterations = [w.iterations for w in res.windows]
+    summary = {
+        "study": "cosim_forward", "name": study.name, "scheme": scheme.name,
+        "acceleration": study.coupling.acceleration.type if scheme.name == "implicit" else None,
+        "converged": res.converged, "all_converged": res.converged,
+        "windows": len(res.windows), "window_s": study.window,
+        "nonconverged_windows": [w.index for w in res.windows if not w.converged],
+        "total_iterations": res.total_iterations,
+        "mean_iterations_per_window": float(np.mean(iterations)) if iterations else 0.0,
+        "max_iterations_per_window": max(iterations) if iterations else 0,
+        "initial_posture_deg": {j: float(np.degrees(q0[k])) for k, j in enumerate(joints)},
+        "final_posture_deg": {j: float(np.degrees(res.q[-1, k])) for k, j in enumerate(joints)},
+        "final_time_s": float(res.t[-1]),
+        "final_apparatus_moments_Nm": {j: float(res.moments[-1, k]) for k, j in enumerate(joints)},
+        "interface": interface,
+    }
+    if fe_apparatus is not None:
+        st = fe_apparatus.stats
+        summary["fe"] = {"solves": st.solves, "newton_iterations": st.newton_iterations,
+                         "wall_time_s": st.wall_time_s}
+    if surrogate is not None:
+        summary["surrogate"] = surrogate.stats.report()
+    if not res.converged and study.coupling.on_nonconvergence == "stop":
+        from ..results import write_json
+        write_json(os.path.join(out_dir, "summary.partial.json"), summary)
+        bad = summary["nonconverged_windows"][0]
+        raise ConvergenceError(f"window {bad} did not converge in {study.coupling.max_iterations} iterations "
+                               f"(log: {os.path.join(out_dir, 'iterations.csv')})")
+    return summary
+
+
+def _write(out_dir: str, model, res) -> None:
+    joints, names = model.joint_names, model.muscles.names
+    header = (["t_s"] + [f"{j}_deg" for j in joints] + [f"{j}_velocity_deg_s" for j in joints]
+              + [f"force_{n}_N" for n in names] + [f"apparatus_{j}_Nm" for j in joints])
+    rows = (np.concatenate([[t], np.degrees(res.q[k]), np.degrees(res.v[k]), res.force[k], res.moments[k]])
+            for k, t in enumerate(res.t))
+    write_csv(os.path.join(out_dir, "trajectory.csv"), header, rows)
+    keys = sorted({k for row in res.log for k in row} - {"window", "iteration", "accepted"})
+    write_csv(os.path.join(out_dir, "iterations.csv"), ["window", "iteration", *keys, "accepted"],
+              ([row["window"], row["iteration"], *[row.get(k, "") for k in keys], row["accepted"]]
+               for row in res.log))
+    header = ["window", "t_start_s", "t_end_s", "iterations", "converged", "repeats",
+              *[f"{j}_deg" for j in joints], *[f"M_{j}_Nm" for j in joints]]
+    write_csv(os.path.join(out_dir, "convergence.csv"), header,
+              ([w.index, w.t_start, w.t_end, w.iterations, w.converged, w.repeats,
+                *[w.posture_deg[j] for j in joints], *[w.joint_moments_Nm[j] for j in joints]]
+               for w in res.windows))
+    _plot(os.path.join(out_dir, "cosim_forward.png"), res, joints)
+
+
+def _plot(path: str, res, joints) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.5))
+    for k, j in enumerate(joints):
+        axes[0].plot(res.t, np.degrees(res.q[:, k]), label=j.upper())
+        axes[1].plot(res.t, 1e3 * res.moments[:, k], label=j.upper())
+    axes[0].set_ylabel("flexion [deg]")
+    axes[1].set_ylabel("apparatus moment [mN m]")
+    for ax in axes[:2]:
+        ax.set_xlabel("time [s]")
+        ax.legend(fontsize=8)
+    axes[2].bar([w.index for w in res.windows], [w.iterations for w in res.windows], color="0.4")
+    axes[2].set_xlabel("window")
+    axes[2].set_ylabel("coupling iterations")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

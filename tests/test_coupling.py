@@ -1,0 +1,182 @@
+"""Coupling machinery: accelerations against theory, schemes, interface checks, custom partners."""
+from __future__ import annotations
+
+import os
+import re
+
+import numpy as np
+import pytest
+
+import cosim
+from cosim.coupling.acceleration import IQNILS, Aitken, ConstantRelaxation
+from cosim.coupling.convergence import Measure
+from cosim.coupling.fields import Fields
+from cosim.coupling.interface import InterfaceError, check_frames
+from cosim.coupling.schemes import ImplicitScheme
+from cosim.errors import ConfigError
+
+from conftest import CONFIGS
+
+ROOT = os.path.dirname(CONFIGS)
+JOINTS = ("mcp", "pip", "dip")
+
+
+# ----------------------------------------------------------------------------------------
+# accelerations on a linear fixed-point problem x = A x + b (spectral radius 0.9 / 1.5)
+
+def _linear_problem(radius: float, n: int = 5, seed: int = 3):
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    A = Q @ np.diag(np.linspace(-radius, radius, n)) @ Q.T
+    b = rng.normal(size=n)
+    return (lambda x: (A @ x + b, None)), np.linalg.solve(np.eye(n) - A, b)
+
+
+def _iterations(acc, radius, n=5, max_iterations=2000):
+    op, exact = _linear_problem(radius, n)
+    fields = Fields((("joint_moments", tuple(f"x{i}" for i in range(n)), 1.0),))
+    scheme = ImplicitScheme(acc, (Measure("joint_moments", "absolute", 1e-10),), max_iterations=max_iterations)
+    res = scheme.solve_window(op, np.zeros(n), fields, 0, [])
+    return res, exact
+
+
+def test_iqn_ils_solves_a_linear_map_in_at_most_n_plus_2_iterations():
+    res, exact = _iterations(IQNILS(0.5, reuse_windows=0), radius=1.5)
+    assert res.converged and res.iterations <= 5 + 2
+    np.testing.assert_allclose(res.x, exact, atol=1e-9)
+
+
+def test_aitken_beats_constant_relaxation_and_rescues_a_divergent_map():
+    const, _ = _iterations(ConstantRelaxation(0.5), radius=0.9)
+    aitken, exact = _iterations(Aitken(0.5), radius=0.9)
+    assert const.converged and aitken.converged
+    assert aitken.iterations < const.iterations / 2, (aitken.iterations, const.iterations)
+    divergent, _ = _iterations(Aitken(0.5), radius=1.5)
+    assert divergent.converged
+
+
+def test_iqn_ils_reuses_earlier_windows():
+    op, exact = _linear_problem(1.2)
+    fields = Fields((("joint_moments", tuple("abcde"), 1.0),))
+    acc = IQNILS(0.5, reuse_windows=4)
+    scheme = ImplicitScheme(acc, (Measure("joint_moments", "absolute", 1e-10),), max_iterations=50)
+    first = scheme.solve_window(op, np.zeros(5), fields, 0, [])
+    second = scheme.solve_window(op, np.ones(5), fields, 1, [])
+    assert second.iterations < first.iterations
+
+
+def test_a_window_that_does_not_converge_is_flagged_and_logged():
+    op, _ = _linear_problem(0.99)
+    fields = Fields((("joint_moments", tuple("abcde"), 1.0),))
+    log: list = []
+    res = ImplicitScheme(ConstantRelaxation(0.1), (Measure("joint_moments", "absolute", 1e-12),),
+                         max_iterations=3).solve_window(op, np.zeros(5), fields, 7, log)
+    assert not res.converged and res.iterations == 3
+    assert [r["iteration"] for r in log] == [1, 2, 3] and all(r["window"] == 7 for r in log)
+    assert not any(r["accepted"] for r in log) and "absolute_joint_moments" in log[0]
+
+
+def test_relative_measure_of_a_zero_field_counts_as_converged():
+    m = Measure("tendon_forces", "relative", 1e-3)
+    assert m.met(np.zeros(2), np.zeros(2)) and not m.met(np.ones(2), np.zeros(2))
+
+
+def test_fields_pack_and_unpack_round_trip_with_scales():
+    f = Fields((("joint_moments", JOINTS, 1e-3), ("tendon_forces", ("EDC",), 2.0)))
+    x = f.pack({"joint_moments": [0.01, -0.002, 0.0], "tendon_forces": [4.0]})
+    np.testing.assert_allclose(x, [10.0, -2.0, 0.0, 2.0])
+    assert f.labelled(x)["tendon_forces"] == {"EDC": 4.0}
+
+
+# ----------------------------------------------------------------------------------------
+# config and interface checks
+
+@pytest.mark.parametrize("override, path", [
+    ("study.fe_tendons.EDC=FDS", "study.fe_tendons.EDC"),
+    ("study.fe_tendons.XYZ=EDC", "study.fe_tendons.XYZ"),
+    ("study.coupling.scheme=explicit", "study.coupling.scheme"),
+    ("study.coupling.min_iterations=50", "study.coupling.min_iterations"),
+    ("study.coupling.acceleration.type=broyden", "study.coupling.acceleration.type"),
+])
+def test_bad_coupling_config_names_the_key(override, path):
+    with pytest.raises(ConfigError) as err:
+        cosim.load_config(os.path.join(CONFIGS, "validate_fingertip.yaml"), [override])
+    assert path in str(err.value)
+
+
+def test_window_longer_than_the_run_is_refused():
+    with pytest.raises(ConfigError, match="study.window_s"):
+        cosim.load_config(os.path.join(CONFIGS, "cosim_free_extension.yaml"), ["study.window_s=1.0"])
+
+
+def test_frame_check_catches_an_axis_that_differs_between_the_models():
+    from fem.model import build_fe_model
+    from mbd.model import build_finger, new_data
+    cfg = cosim.load_config(os.path.join(CONFIGS, "validate_fingertip.yaml"), ["fem.mesh.size_mm=3"])
+    other = cosim.load_config(os.path.join(CONFIGS, "validate_fingertip.yaml"), ["anatomy.pip.axis=[0,1,0.2]"])
+    fe = build_fe_model(cfg.anatomy, cfg.fem)
+    same = build_finger(cfg.anatomy, cfg.mbd)
+    report = check_frames(fe, same, new_data(same), [{"pip": 0.5}, {}])
+    assert report["max_axis_difference_deg"] < 1e-9 and report["max_centre_difference_m"] < 1e-12
+    wrong = build_finger(other.anatomy, other.mbd)
+    with pytest.raises(InterfaceError, match="axes by"):
+        check_frames(fe, wrong, new_data(wrong), [{"pip": 0.5}])
+
+
+# ----------------------------------------------------------------------------------------
+# the replacement logic, checked with a partner that returns the MBD muscles' own moments
+
+class MuscleMomentApparatus:
+    """Returns R^T f of the MBD muscle paths: the cosimulation must then equal the MBD alone."""
+
+    def __init__(self, finger, data, posture):
+        from mbd.model import moment_arms, q_from_posture
+        self.R = moment_arms(finger, data, q_from_posture(finger, posture))
+        self.names = finger.muscles.names
+
+    def joint_moments(self, posture, tendon_forces):
+        tau = sum(self.R[self.names.index(t)] * f for t, f in tendon_forces.items())
+        return dict(zip(JOINTS, np.broadcast_to(tau, 3)))
+
+
+@pytest.mark.parametrize("scheme", ["sequential", "implicit"])
+def test_an_apparatus_equal_to_the_muscles_reproduces_the_mbd_fingertip_force(scheme, tmp_path):
+    cfg = cosim.load_config(os.path.join(CONFIGS, "validate_fingertip.yaml"),
+                            [f"study.coupling.scheme={scheme}", "study.write_fields=false",
+                             "study.cases=[{name: FPI, muscles: {FPI: {target_force_fraction: 0.1}}},"
+                             " {name: EDC, muscles: {EDC: {target_force_fraction: 0.1}}}]"])
+    from mbd.model import build_finger, new_data
+    finger = build_finger(cfg.anatomy, cfg.mbd)
+    s = cosim.run(cfg, str(tmp_path), apparatus=MuscleMomentApparatus(finger, new_data(finger), cfg.study.posture))
+    for c in s["cases"]:
+        assert c["cosimulated"]["magnitude_N"] == pytest.approx(c["mbd_only"]["magnitude_N"], rel=1e-9)
+        assert c["cosimulated"]["direction_deg"] == pytest.approx(c["mbd_only"]["direction_deg"], abs=1e-7)
+        assert c["static_balance_residual_Nm"] < 1e-12
+        assert c["coupling"]["converged"]
+        if scheme == "implicit":
+            assert c["coupling"]["iterations"] <= 4
+    assert (tmp_path / "iterations.csv").exists() and s["apparatus"] == "MuscleMomentApparatus"
+
+
+# ----------------------------------------------------------------------------------------
+# the README's custom-coupling example runs as written
+
+def _readme_example() -> str:
+    with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as fh:
+        text = fh.read()
+    block = re.search(r"<!-- custom-coupling-example -->\s*```python\n(.*?)```", text, re.S)
+    assert block, "README lacks the custom-coupling example"
+    return block.group(1)
+
+
+def test_readme_custom_coupling_example_runs(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(ROOT)
+    code = _readme_example().replace('"out/custom_coupling"', repr(str(tmp_path)))
+    namespace: dict = {}
+    exec(compile(code, "README.md", "exec"), namespace)
+    s = namespace["summary"]
+    assert s["converged"] and s["windows"] == 5
+    assert s["total_iterations"] >= s["windows"]
+    assert s["final_posture_deg"]["pip"] < 45.0          # the EDC extends the finger
+    assert (tmp_path / "iterations.csv").exists() and (tmp_path / "convergence.csv").exists()
+    assert "iterations" in capsys.readouterr().out
