@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Iterator
 
+from cosim.anatomy import SEGMENTS
 from cosim.schema import Boolean, Mapping, Nested, Number, Text, Vector, setting
 
 __all__ = ["REGIONS", "SPRING_GROUPS", "TENDONS", "MeshConfig", "ApparatusGeometry", "RegionConfig",
@@ -76,6 +77,11 @@ class SpringGroupConfig:
     anchor: str = setting(Text(("surface", "node")), "surface", doc="surface: anchored on the bone surface "
                           "under the node, rest length = the initial gap (pulls on lift-off or sliding); "
                           "node: anchored at the node's rest position, rest length 0 (a bonded insertion)")
+    bone: str | None = setting(Text(SEGMENTS), None, optional=True, doc="bone the anchors are fixed to; "
+                               "null: the group's anatomical default (fem.springs.GROUP_BONE)")
+    slack: float = setting(Number("mm", ge=0), 0.0, doc="free length added to the rest length: the spring "
+                           "carries nothing until its node has moved this far from the anchor (loose "
+                           "connective tissue that lets the apparatus glide before it tightens)")
 
 
 @dataclass(frozen=True, kw_only=True)

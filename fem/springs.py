@@ -6,7 +6,10 @@ bone-surface point under its node at the rest posture, so L0 is the initial
 gap and the spring only pulls when the node lifts off or slides away (its
 stiffness to sliding starts at zero and grows with the slide). A ``node``
 anchor sits at the node's rest position (L0 = 0): a bonded insertion, stiff
-in every direction from the start.
+in every direction from the start. A group's ``slack`` is added to L0: the
+spring engages only once its node has moved that far from the anchor, as
+loose connective tissue lets the apparatus glide before it tightens. A
+group's ``bone`` overrides its anatomical default (:data:`GROUP_BONE`).
 """
 from __future__ import annotations
 
@@ -18,7 +21,8 @@ from cosim.anatomy import SEGMENTS, Anatomy
 
 __all__ = ["GROUP_BONE", "SpringSet", "build_springs", "SpringTerms", "spring_terms"]
 
-#: Bone each spring group attaches to (reference study, section 2.1 and Fig. 1b).
+#: Default bone of each spring group (reference study, section 2.1 and Fig. 1b); ``bone`` in a
+#: group's config overrides it.
 GROUP_BONE = {
     "radial_adhesion": "proximal",
     "ulnar_adhesion": "proximal",
@@ -52,7 +56,7 @@ def build_springs(anatomy: Anatomy, springs_cfg: dict, node_sets: dict, rest_poi
         if not cfg.enabled:
             continue
         nodes = np.asarray(node_sets[name])
-        seg = GROUP_BONE[name]
+        seg = cfg.bone or GROUP_BONE[name]
         R, p = rest_poses[seg]
         y = (rest_points[nodes] - p) @ R
         radial = y.copy()
@@ -67,7 +71,7 @@ def build_springs(anatomy: Anatomy, springs_cfg: dict, node_sets: dict, rest_poi
         node += list(nodes)
         bone += [SEGMENTS.index(seg)] * len(nodes)
         anchor += list(surface)
-        rest += list(np.linalg.norm(y - surface, axis=1))
+        rest += list(np.linalg.norm(y - surface, axis=1) + cfg.slack)
         stiff += [cfg.stiffness / len(nodes)] * len(nodes)
     return SpringSet(groups=tuple(groups), group=np.array(group, int), node=np.array(node, int),
                      bone=np.array(bone, int), anchor=np.array(anchor, float).reshape(-1, 3),

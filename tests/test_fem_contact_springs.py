@@ -79,3 +79,21 @@ def test_contact_pushes_out_along_the_normal(iso_config):
     assert t.force[0] == pytest.approx([0, 0, 5e4 * 1e-4])
     assert t.bone_force["proximal"][0] == pytest.approx(-t.force[0])
     assert t.max_penetration == pytest.approx(1e-4)
+
+
+def test_slack_spring_carries_nothing_until_the_slack_is_taken_up(iso_config):
+    from cosim.anatomy import SEGMENTS
+    from fem.config import SpringGroupConfig
+    from fem.springs import build_springs
+    anatomy = iso_config.anatomy
+    rest = _poses(anatomy)
+    node = np.array([[0.08, 0.0, 0.0045]])   # over the proximal phalanx at rest
+    cfg = {"central_slip_insertion": SpringGroupConfig(stiffness=1000.0, anchor="node", slack=0.002,
+                                                       bone="proximal")}
+    s = build_springs(anatomy, cfg, {"central_slip_insertion": [0]}, node, rest)
+    assert SEGMENTS[s.bone[0]] == "proximal"   # the group's default bone is the middle phalanx
+    assert s.rest_length[0] == pytest.approx(0.002)
+    moved = lambda dx: spring_terms(node + [dx, 0.0, 0.0], rest, s)  # noqa: E731
+    assert moved(0.0).tension[0] == 0.0 and not moved(0.0).hessian.any()
+    assert moved(0.0015).tension[0] == 0.0 and moved(0.0015).energy == 0.0
+    assert moved(0.0025).tension[0] == pytest.approx(1000.0 * 0.0005)
