@@ -208,6 +208,15 @@ mbd:
 
 fem:
   mesh: {size_mm: 1.5, layers: 1}
+  # Hood: the sagittal bands wrap round the metacarpal head to the volar plate (Garcia-Elias
+  # et al. 1991), so the hood reaches to within about 0.6 mm of arc of the volar midline
+  # (pi (5.0 + 0.3) mm = 16.65 mm); the interosseus (FPI) and lumbrical (LUM) join it on its
+  # volar-lateral part, volar to the MCP axis (the intrinsics flex the MCP; An et al. 1983).
+  # At 13 / 10.5 mm (the old values) the intrinsic tendons lay 2.1 mm volar to the MCP axis
+  # and made the FE MCP moment of FPI/LUM extension; at 16 / 14.5 mm they lie 4.6 mm volar.
+  # Tuned within the anatomy (one value for every muscle): the fingertip forces of FPI and
+  # LUM grow with this offset, as Qiu and Kamper 2014 found for the intrinsics' positions.
+  geometry: {hood_half_width_mm: 16.0, intrinsic_offset_mm: 14.5}
   # Regions: tangent moduli of Table 1 of the reference study (Qian et al. 2014).
   # Poisson ratio 0.3 and thicknesses are assumed (the study's shell thicknesses are not
   # given; extensor apparatus bands are of the order of 0.5-1 mm thick).
@@ -227,7 +236,14 @@ fem:
     joint_capsule: {stiffness_N_per_mm: 10.0}
     central_slip_insertion: {stiffness_N_per_mm: 500.0, anchor: node}
     terminal_slip_insertion: {stiffness_N_per_mm: 500.0, anchor: node}
-    sagittal_band_anchor: {stiffness_N_per_mm: 20.0, anchor: node}
+    # The sagittal bands end on the volar plate, which is attached firmly to the base of the
+    # proximal phalanx (and only loosely to the metacarpal neck): anchored there, the hood
+    # moves with the proximal phalanx and passes the intrinsics' pull on to it (MCP flexion).
+    # slack_mm (free gliding before a spring engages) is 0 for every group: a slack of 1-4 mm
+    # on the sagittal anchor and the adhesions (about the EDC excursion at PIP 45 / DIP 30 deg)
+    # removes most of the posture prestress and raises the FPI/LUM fingertip forces, but it
+    # sends most of the EDC load to the central slip and spoils the EDC/EI forces.
+    sagittal_band_anchor: {stiffness_N_per_mm: 20.0, anchor: node, bone: proximal}
   # Frictionless penalty contact on the bone capsules (per node). penalty: 150 N/mm (was the
   # 50 N/mm code default), stiff enough that the max penetration stays under 0.05 mm with the
   # regions' moduli at 150 % (0.084 mm at 50 N/mm, nominal moduli). smoothing: the stiffness
@@ -235,7 +251,10 @@ fem:
   # grazing nodes (EDC tendon on the metacarpal, slips on the phalanges) from chattering in Newton;
   # it moves the contact surface by at most 0.05 mm, under 1 % of the moment arms.
   contact: {penalty_N_per_mm: 150.0, smoothing_mm: 0.1}
+  # Lines of action at the tendon ends (18-25 mm proximal to the MCP): along the multibody
+  # paths there, which run parallel to the metacarpal (mbd.muscles.*.path). A volar component
+  # at an end this far proximal to the MCP gives the pull a large extension moment about it.
   tendons:
     EDC: {line_of_action: [-1.0, 0.0, 0.0]}
-    FPI: {line_of_action: [-1.0, -0.1, -0.3]}
-    LUM: {line_of_action: [-1.0, 0.1, -0.4]}
+    FPI: {line_of_action: [-1.0, 0.0, 0.0]}
+    LUM: {line_of_action: [-1.0, 0.0, 0.0]}

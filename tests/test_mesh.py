@@ -224,5 +224,7 @@ def test_bad_geometry_is_a_value_error(iso_config):
     with pytest.raises(ValueError, match="volar midline"):
         build_apparatus_mesh(iso_config.anatomy, with_geometry(fem, hood_half_width=0.02))
     # a hood reaching past the middle third of the proximal phalanx leaves no lateral band there
+    # (narrow enough not to wrap past the volar midline of the thinner proximal phalanx)
+    narrow = with_geometry(fem, hood_distal=0.030, hood_half_width=0.012, intrinsic_offset=0.0105)
     with pytest.raises(ValueError, match="radial_adhesion"):
-        build_apparatus_mesh(iso_config.anatomy, with_mesh(with_geometry(fem, hood_distal=0.030), size=COARSE))
+        build_apparatus_mesh(iso_config.anatomy, with_mesh(narrow, size=COARSE))
