@@ -169,6 +169,11 @@ class CosimForwardStudy:
                                        doc="coupling scheme per window")
     surrogate: SurrogateConfig = setting(Nested(SurrogateConfig), factory=SurrogateConfig,
                                          doc="optional surrogate of the FE joint moments")
+    passive_apparatus: str = setting(Text(("subtract", "include")), "subtract",
+                                     doc="subtract the FE apparatus's passive moments (zero tendon force) "
+                                     "as the reference study did, or include them, so that the apparatus "
+                                     "resists movement (the MBD passive joint moments still act: they "
+                                     "then partly count the apparatus twice)")
 
     def _check(self) -> Iterator[tuple]:
         yield from _check_fe_tendons(self.fe_tendons)

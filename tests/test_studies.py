@@ -105,3 +105,40 @@ def test_fe_study_without_fem_section_is_a_config_error(tmp_path):
                         "study: {type: fe_strain, tendon_forces_N: {EDC: 1}, postures: [{name: a, posture_deg: {}}]}\n")
     with pytest.raises(cosim.ConfigError, match="needs the fem section"):
         cosim.load_config(str(cfg_file))
+
+
+@pytest.fixture(scope="module")
+def fingertip_summary(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fingertip")
+    cfg = cosim.load_config(os.path.join(CONFIGS, "validate_fingertip.yaml"))
+    cosim.run(cfg, str(out))
+    with open(out / "summary.json") as fh:
+        return out, json.load(fh)
+
+
+def test_fingertip_validation_summary_has_the_public_keys(fingertip_summary):
+    out, s = fingertip_summary
+    assert set(s) >= {"config_hash", "versions", "cases", "interface", "all_converged", "max_percent_error"}
+    assert [c["name"] for c in s["cases"]] == ["EDC", "EI", "FPI", "LUM"]
+    for c in s["cases"]:
+        for key in ("cosimulated", "mbd_only"):
+            assert set(c[key]) >= {"magnitude_N", "direction_deg"}
+        assert c["experimental"]["magnitude_N"] > 0
+        assert set(c["reference"]) >= {"opensim_magnitude_N", "cosimulation_magnitude_N"}
+        assert c["percent_error"]["cosimulated"] == pytest.approx(
+            100 * abs(c["cosimulated"]["magnitude_N"] - c["experimental"]["magnitude_N"])
+            / c["experimental"]["magnitude_N"])
+        assert c["static_balance_residual_Nm"] < 1e-10
+        assert c["coupling"]["converged"] and c["fe"]["converged"]
+    assert s["interface"]["max_axis_difference_deg"] < 1e-9
+    for name in ("fingertip_forces.csv", "iterations.csv", "fingertip_magnitudes.png", "fingertip_vectors.png",
+                 "cases/EDC.json", "fields/EDC.pvd"):
+        assert (out / name).exists(), name
+
+
+def test_fingertip_validation_directions_match_the_published_description(fingertip_summary):
+    _, s = fingertip_summary
+    for c in s["cases"]:
+        lo, hi = DIRECTION_SIGNS[c["name"]]
+        assert lo < c["cosimulated"]["direction_deg"] < hi, (c["name"], c["cosimulated"])
+        assert c["direction_matches_published"]["cosimulated"]

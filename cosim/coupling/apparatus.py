@@ -58,11 +58,13 @@ class FeApparatus:
     (:func:`fem.solve.solve_posture`); the moments of the unloaded state at the
     end of the posture ramp are the passive run that is subtracted. A solve that
     does not converge raises :class:`cosim.errors.ConvergenceError` with the
-    solver's message (step, posture, residual).
+    solver's message (step, posture, residual). With ``subtract_passive=False``
+    the moments include the passive ones (the apparatus resisting a movement).
     """
 
-    def __init__(self, model, keep_solutions: bool = False):
+    def __init__(self, model, keep_solutions: bool = False, subtract_passive: bool = True):
         self.model = model
+        self.subtract_passive = subtract_passive
         self.stats = ApparatusStats()
         self.keep_solutions = keep_solutions
         self.solutions: list = []
@@ -73,7 +75,7 @@ class FeApparatus:
         from fem.solve import solve_posture
         joints = self.model.joints
         forces = {k: float(v) for k, v in tendon_forces.items() if abs(v) > 0.0}
-        if not forces:
+        if not forces and self.subtract_passive:
             return {j: 0.0 for j in joints}
         start = time.perf_counter()
         sol = solve_posture(self.model, {j: float(posture.get(j, 0.0)) for j in joints}, forces)
@@ -89,5 +91,7 @@ class FeApparatus:
         if self.keep_solutions:
             self.solutions.append(sol)
         loaded = state_report(self.model, sol.u_loaded, sol.posture, sol.tendon_forces)["joint_moments_Nm"]
+        if not self.subtract_passive:
+            return dict(loaded)
         unloaded = state_report(self.model, sol.u_unloaded, sol.posture, {})["joint_moments_Nm"]
         return {j: loaded[j] - unloaded[j] for j in joints}

@@ -35,7 +35,7 @@ def run(cfg, out_dir: str, progress=None, apparatus=None) -> dict:
     if apparatus is None:
         from fem.model import build_fe_model
         fe = build_fe_model(cfg.anatomy, cfg.fem)
-        fe_apparatus = apparatus = FeApparatus(fe)
+        fe_apparatus = apparatus = FeApparatus(fe, subtract_passive=study.passive_apparatus == "subtract")
         interface = check_frames(fe, model, data, [study.initial_posture, {}])
     surrogate = None
     if study.surrogate.enabled:
@@ -54,7 +54,7 @@ def run(cfg, out_dir: str, progress=None, apparatus=None) -> dict:
     summary = {
         "study": "cosim_forward", "name": study.name, "scheme": scheme.name,
         "acceleration": study.coupling.acceleration.type if scheme.name == "implicit" else None,
-        "converged": res.converged, "all_converged": res.converged,
+        "passive_apparatus": study.passive_apparatus, "converged": res.converged, "all_converged": res.converged,
         "windows": len(res.windows), "window_s": study.window,
         "nonconverged_windows": [w.index for w in res.windows if not w.converged],
         "total_iterations": res.total_iterations,
