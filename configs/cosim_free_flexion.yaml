@@ -2,7 +2,7 @@
 # extensor apparatus resisting (its passive moments are included: passive_apparatus: include).
 # FDP is an MBD actuator; the FE apparatus stands in for EDC, EI, FPI and LUM, which act at
 # minimum activation and pass their (small) forces to the apparatus. Implicit coupling per
-# 10 ms window, IQN-ILS, with the FE-moment surrogate.
+# 2 ms window, IQN-ILS, with the FE-moment surrogate.
 extends: finger.yaml
 description: FDP-driven flexion from MCP 0 / PIP 10 / DIP 10 deg, the apparatus resisting
 
@@ -10,8 +10,11 @@ study:
   type: cosim_forward
   name: fdp_flexion
   initial_posture_deg: {mcp: 0, pip: 10, dip: 10}
-  duration_s: 0.1
-  window_s: 0.01
+  duration_s: 0.05
+  # 2 ms windows: the apparatus's passive stiffness (about 1.1 mN m/deg at the DIP) on the
+  # light distal phalanx has a period near 16 ms, and a 10 ms window makes the fixed-point
+  # map of a window far from contractive
+  window_s: 0.002
   passive_apparatus: include
   muscles:
     FDP: {excitation_table: [[0.0, 0.0], [0.02, 0.1]]}

@@ -58,6 +58,7 @@ class ForwardCosimResult:
     windows: list = field(default_factory=list)
     log: list = field(default_factory=list)
     converged: bool = True
+    failure: str = ""        # why the run stopped early (a participant failed), else empty
 
     @property
     def total_iterations(self) -> int:
@@ -118,14 +119,18 @@ def cosimulate_forward(model: FingerModel, data: FingerData, apparatus: Apparatu
             return fields.pack({"joint_moments": [moments[j] for j in joints], "tendon_forces": f_end}), run
 
         repeats = 0
-        while True:
-            res = scheme.solve_window(operator, x_prev, fields, k, result.log)
-            run = res.evaluation
-            accepted = fields.unpack(res.x)
-            if verify is None or repeats >= 3 or verify(posture_of(run.q[-1]),
-                                                        dict(zip(labels, accepted["tendon_forces"]))):
-                break
-            repeats += 1
+        try:
+            while True:
+                res = scheme.solve_window(operator, x_prev, fields, k, result.log)
+                run = res.evaluation
+                accepted = fields.unpack(res.x)
+                if verify is None or repeats >= 3 or verify(posture_of(run.q[-1]),
+                                                            dict(zip(labels, accepted["tendon_forces"]))):
+                    break
+                repeats += 1
+        except ConvergenceError as exc:   # keep what was done; the caller reports and raises
+            result.converged, result.failure = False, f"window {k} (t = {t0:.4g} s): {exc}"
+            break
         tau_end = accepted["joint_moments"]
         result.windows.append(WindowRecord(
             index=k, t_start=t0, t_end=t0 + dt, iterations=res.iterations, converged=res.converged,

@@ -72,12 +72,14 @@ def run(cfg, out_dir: str, progress=None, apparatus=None) -> dict:
                          "wall_time_s": st.wall_time_s}
     if surrogate is not None:
         summary["surrogate"] = surrogate.stats.report()
-    if not res.converged and study.coupling.on_nonconvergence == "stop":
+    if res.failure:
+        summary["failure"] = res.failure
+    if res.failure or (not res.converged and study.coupling.on_nonconvergence == "stop"):
         from ..results import write_json
         write_json(os.path.join(out_dir, "summary.partial.json"), summary)
-        bad = summary["nonconverged_windows"][0]
-        raise ConvergenceError(f"window {bad} did not converge in {study.coupling.max_iterations} iterations "
-                               f"(log: {os.path.join(out_dir, 'iterations.csv')})")
+        reason = res.failure or (f"window {summary['nonconverged_windows'][0]} did not converge in "
+                                 f"{study.coupling.max_iterations} iterations")
+        raise ConvergenceError(f"{reason} (partial results and log in {out_dir})")
     return summary
 
 
