@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 
 from .errors import ConfigError, CosimError
@@ -43,6 +44,17 @@ def cmd_run(args) -> int:
     return 0 if ok else 1
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import run_sweep
+    summary = run_sweep(args.config, args.output, executor=args.executor, workers=args.workers,
+                        scheduler=args.scheduler, resume=args.resume, stream=sys.stderr)
+    print(f"{summary['n_cases']} cases ({summary['n_resumed']} resumed), {summary['n_failed']} failed; "
+          f"wrote {args.output}/summary.json ({summary['wall_time_s']:.1f} s)")
+    for f in summary["failed"]:
+        print(f"failed: {f['id']} {f['labels']}: {f['reason']}", file=sys.stderr)
+    return 0 if summary["n_failed"] == 0 else 1
+
+
 def cmd_export_osim(args) -> int:
     from mbd.osim_export import write_osim
     cfg = _load(args)
@@ -73,6 +85,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = with_config(sub.add_parser("run", help="run the config's study"))
     p.add_argument("-o", "--output", required=True, help="output folder")
     p.set_defaults(func=cmd_run)
+    p = sub.add_parser("sweep", help="run a sensitivity sweep (bases x configurations x axes)")
+    p.add_argument("config", help="YAML sweep file")
+    p.add_argument("-o", "--output", required=True, help="output folder")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel workers (default: all cores)")
+    p.add_argument("--executor", default="local", help="local (process pool) | dask")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address (default: a local cluster)")
+    p.add_argument("--resume", action="store_true", help="keep the cases already finished in OUTPUT")
+    p.set_defaults(func=cmd_sweep)
     p = with_config(sub.add_parser("export-osim", help="write the multibody model for OpenSim 4"))
     p.add_argument("-o", "--output", required=True, help="the .osim file to write")
     p.set_defaults(func=cmd_export_osim)

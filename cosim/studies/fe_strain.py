@@ -49,7 +49,13 @@ def posture_record(model, sol, name: str) -> dict:
     return rec
 
 
-def run(cfg, out_dir: str, progress=None) -> dict:
+def run(cfg, out_dir: str, progress=None, warm_start=None) -> dict:
+    """Solve every posture; ``warm_start`` (optional, used by sweeps) supplies initial guesses.
+
+    ``warm_start.initial_guess(model, name, posture)`` returns ``u0`` for
+    :func:`fem.solve.solve_posture` (or None: start from rest), and
+    ``warm_start.solved(model, name, solution)`` is told each result.
+    """
     study = cfg.study
     model = build_fe_model(cfg.anatomy, cfg.fem)
     reference = load_published("jadelis2023_strain", study.reference_file)
@@ -57,7 +63,10 @@ def run(cfg, out_dir: str, progress=None) -> dict:
     forces = dict(study.tendon_forces)
     cases = []
     for i, named in enumerate(study.postures):
-        sol = solve_posture(model, dict(named.posture), forces)
+        u0 = warm_start.initial_guess(model, named.name, dict(named.posture)) if warm_start else None
+        sol = solve_posture(model, dict(named.posture), forces, u0=u0)
+        if warm_start:
+            warm_start.solved(model, named.name, sol)
         rec = posture_record(model, sol, named.name)
         if named.name in measured:
             rec["measured_percent"] = {k: {"mean": m, "sd": s} for k, (m, s) in measured[named.name].items()}

@@ -1,0 +1,119 @@
+"""Expanding a sweep spec into cases: (base, overrides) pairs that run independently.
+
+A case id is derived from the base config's hash and the case's overrides, so
+it names the computation, not its position in the sweep: a resumed or edited
+sweep finds the cases it already has.
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..config import config_hash, load_config, load_raw
+from .spec import Axis, SweepSpec, base_value
+
+__all__ = ["Case", "expand", "case_id", "chains"]
+
+_SPLITTABLE = ("postures", "cases")
+
+
+@dataclass(frozen=True)
+class Case:
+    """One unit of work: a base config file plus the overrides that make this case.
+
+    ``labels`` say where the case sits in the sweep (configuration, axis, level,
+    factor, split entry), for the reports; they do not enter the id.
+    """
+
+    id: str
+    base: str
+    config: str
+    base_hash: str
+    overrides: dict
+    labels: dict = field(default_factory=dict)
+
+
+def case_id(base_hash: str, overrides: dict) -> str:
+    text = json.dumps({"base": base_hash, "overrides": overrides}, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _levels(axis: Axis, raw: dict) -> list[tuple[Any, float | None]]:
+    """(value, factor) per level; factor is None for absolute levels."""
+    if axis.relative:
+        nominal = base_value(raw, axis.path)
+        return [(round(nominal * f, 12), f) for f in axis.levels]
+    return [(v, None) for v in axis.levels]
+
+
+def _is_nominal(axis: Axis, raw: dict, value: Any, factor: float | None) -> bool:
+    if factor is not None:
+        return abs(factor - 1.0) < 1e-12
+    try:
+        return base_value(raw, axis.path) == value
+    except KeyError:
+        return False
+
+
+def _points(spec: SweepSpec, raw: dict) -> list[tuple[dict, dict]]:
+    """(overrides, labels) per axis point; one-at-a-time keeps the nominal point once."""
+    if not spec.axes:
+        return [({}, {})]
+    levels = [_levels(a, raw) for a in spec.axes]
+    out: list[tuple[dict, dict]] = []
+    if spec.mode == "factorial":
+        for combo in itertools.product(*levels):
+            over = {a.path: v for a, (v, _) in zip(spec.axes, combo)}
+            labels = {"levels": {a.label: (f if f is not None else v) for a, (v, f) in zip(spec.axes, combo)}}
+            out.append((over, labels))
+        return out
+    out.append(({}, {"axis": None, "factor": 1.0 if all(a.relative for a in spec.axes) else None}))
+    for axis, lv in zip(spec.axes, levels):
+        for value, factor in lv:
+            if not _is_nominal(axis, raw, value, factor):
+                out.append(({axis.path: value}, {"axis": axis.label, "path": axis.path, "value": value,
+                                                 "factor": factor}))
+    return out
+
+
+def _splits(spec: SweepSpec, raw: dict) -> list[tuple[dict, dict]]:
+    """One override per posture / case entry of the study, or no split."""
+    study = raw.get("study", {})
+    if spec.split and isinstance(study, dict):
+        for key in _SPLITTABLE:
+            entries = study.get(key)
+            if isinstance(entries, list) and len(entries) > 1:
+                return [({f"study.{key}": [entry]}, {"split": entry.get("name", str(i)) if isinstance(entry, dict)
+                                                      else str(i)}) for i, entry in enumerate(entries)]
+    return [({}, {})]
+
+
+def expand(spec: SweepSpec) -> list[Case]:
+    """Every case of the sweep, in a fixed order: base, configuration, axis point, split."""
+    cases: list[Case] = []
+    configurations = dict(spec.configurations) or {"": {}}
+    for name, base in spec.all_bases.items():
+        raw = load_raw(base.config)
+        bhash = config_hash(load_config(base.config))
+        points, splits = _points(spec, raw), _splits(spec, raw)
+        for (cname, cover), (pover, plabels), (sover, slabels) in itertools.product(
+                configurations.items(), points, splits):
+            overrides = {**dict(base.overrides), **dict(cover), **pover, **sover}
+            labels = {"base": name, **({"configuration": cname} if cname else {}), **plabels, **slabels}
+            cases.append(Case(case_id(bhash, overrides), name, base.config, bhash, overrides, labels))
+    return cases
+
+
+def chains(cases: list[Case], warm_start: bool) -> list[list[Case]]:
+    """Group cases into tasks: one case each, or (warm starts) the levels of one axis in order,
+    so that each solve starts from its neighbour's solution, whichever executor runs the task."""
+    if not warm_start:
+        return [[c] for c in cases]
+    groups: dict[tuple, list[Case]] = {}
+    for c in cases:
+        key = (c.base, c.labels.get("configuration"), c.labels.get("axis"), c.labels.get("split"))
+        groups.setdefault(key, []).append(c)
+    return [sorted(g, key=lambda c: (c.labels.get("factor") or 0.0)) for g in groups.values()]

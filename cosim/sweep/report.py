@@ -1,0 +1,210 @@
+"""Sweep reports: summary.json, CSV tables and the findings the reference study reports.
+
+Findings (seed 001, 3.1-3.2): slip-strain ranges per posture across the
+modulus levels; the largest fingertip-force magnitude and direction changes
+with modulus per muscle; the effect of each adhesion configuration relative to
+the reference one (all adhesions); and each axis's influence (tornado).
+Result keys are read by dotted path (``report:`` in the spec), so any study
+type whose records carry those keys is reported.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from typing import Any
+
+from ..results import versions, write_csv, write_json
+from .cases import Case
+from .spec import SweepSpec
+
+__all__ = ["rows", "findings", "write_reports", "sweep_hash"]
+
+_STRAINS = ("CS", "TS")
+
+
+def _get(record: dict, dotted: str) -> Any:
+    node: Any = record
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def _angle_diff(a: float, b: float) -> float:
+    return (a - b + 180.0) % 360.0 - 180.0
+
+
+def sweep_hash(cases: list[Case]) -> str:
+    """Hash of the sweep: its base config hashes and case ids (order-free)."""
+    text = json.dumps(sorted((c.base_hash, c.id) for c in cases), separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def rows(spec: SweepSpec, records: list[dict]) -> list[dict]:
+    """One flat row per (sweep case, study record): labels and the reported quantities."""
+    keys = spec.report
+    out = []
+    for rec in records:
+        labels = rec.get("labels", {})
+        for name, r in rec.get("results", {}).items():
+            strain = _get(r, keys.strain) or {}
+            out.append({"case_id": rec["id"], "base": rec.get("base"), "configuration": labels.get("configuration", ""),
+                        "axis": labels.get("axis") or "", "factor": labels.get("factor"),
+                        "value": labels.get("value"), "record": name, "status": rec.get("status"),
+                        "CS": strain.get("CS"), "TS": strain.get("TS"),
+                        "magnitude": _get(r, keys.magnitude), "direction": _get(r, keys.direction),
+                        "newton_iterations": r.get("newton_iterations")})
+    return out
+
+
+def _nominal(rs: list[dict], reference: str) -> dict[str, dict]:
+    """Record name -> the nominal row (no axis moved) of the reference configuration."""
+    return {r["record"]: r for r in rs if not r["axis"] and r["configuration"] == reference and r["status"] == "ok"}
+
+
+def findings(spec: SweepSpec, rs: list[dict]) -> dict:
+    """Strain ranges, force changes with the axes, configuration effects, axis influence."""
+    configs = list(spec.configurations)
+    reference = spec.report.reference_configuration or (configs[0] if configs else "")
+    ok = [r for r in rs if r["status"] == "ok"]
+    nominal = _nominal(ok, reference)
+    swept = [r for r in ok if r["configuration"] == reference]
+    out: dict[str, Any] = {"reference_configuration": reference}
+
+    strain: dict[str, dict] = {}
+    for r in swept:
+        for key in _STRAINS:
+            if r[key] is not None:
+                s = strain.setdefault(r["record"], {}).setdefault(key, {"min": r[key], "max": r[key]})
+                s["min"], s["max"] = min(s["min"], r[key]), max(s["max"], r[key])
+    for name, per in strain.items():
+        for key, s in per.items():
+            s["nominal"] = nominal.get(name, {}).get(key)
+    if strain:
+        out["strain_ranges_percent"] = strain
+        out["strain_range_all_postures_percent"] = {
+            key: [min(p[key]["min"] for p in strain.values() if key in p),
+                  max(p[key]["max"] for p in strain.values() if key in p)]
+            for key in _STRAINS if any(key in p for p in strain.values())}
+
+    forces: dict[str, dict] = {}
+    for r in swept:
+        if r["magnitude"] is None:
+            continue
+        f = forces.setdefault(r["record"], {"magnitude_min": r["magnitude"], "magnitude_max": r["magnitude"],
+                                            "direction_min": r["direction"], "direction_max": r["direction"]})
+        f["magnitude_min"], f["magnitude_max"] = min(f["magnitude_min"], r["magnitude"]), max(f["magnitude_max"], r["magnitude"])
+        if r["direction"] is not None:
+            f["direction_min"] = min(f["direction_min"], r["direction"])
+            f["direction_max"] = max(f["direction_max"], r["direction"])
+        base = nominal.get(r["record"])
+        if base is not None:
+            f["nominal_magnitude"], f["nominal_direction"] = base["magnitude"], base["direction"]
+            f["largest_magnitude_change"] = max(f.get("largest_magnitude_change", 0.0),
+                                                abs(r["magnitude"] - base["magnitude"]))
+            if r["direction"] is not None and base["direction"] is not None:
+                f["largest_direction_change_deg"] = max(f.get("largest_direction_change_deg", 0.0),
+                                                        abs(_angle_diff(r["direction"], base["direction"])))
+    if forces:
+        out["fingertip_forces"] = forces
+
+    effects: dict[str, dict] = {}
+    for r in ok:
+        base = nominal.get(r["record"])
+        if r["axis"] or r["configuration"] == reference or base is None or r["magnitude"] is None:
+            continue
+        e = {"magnitude": r["magnitude"], "direction": r["direction"],
+             "magnitude_change": r["magnitude"] - base["magnitude"]}
+        if r["direction"] is not None and base["direction"] is not None:
+            e["direction_change_deg"] = _angle_diff(r["direction"], base["direction"])
+        effects.setdefault(r["configuration"], {})[r["record"]] = e
+    if effects:
+        out["configuration_effects"] = effects
+    if spec.mode == "one_at_a_time" and spec.axes:
+        out["influence"] = _influence(swept, nominal)
+    return out
+
+
+def _metrics(group: list[dict]) -> dict[str, float]:
+    """The tornado's metrics for one axis point: posture-mean strains, per-record forces."""
+    m: dict[str, float] = {}
+    for key in _STRAINS:
+        values = [r[key] for r in group if r[key] is not None]
+        if values:
+            m[f"{key} strain, mean over postures [%]"] = sum(values) / len(values)
+    for r in group:
+        if r["magnitude"] is not None:
+            m[f"{r['record']} fingertip force [N]"] = r["magnitude"]
+    return m
+
+
+def _influence(swept: list[dict], nominal: dict[str, dict]) -> dict[str, dict]:
+    """Metric -> axis -> change from nominal at the lowest and the highest level."""
+    base = _metrics(list(nominal.values()))
+    points: dict[tuple[str, float], list[dict]] = {}
+    for r in swept:
+        if r["axis"]:
+            points.setdefault((r["axis"], r["factor"] if r["factor"] is not None else r["value"]), []).append(r)
+    out: dict[str, dict] = {}
+    for axis in sorted({a for a, _ in points}):
+        levels = sorted(level for a, level in points if a == axis)
+        lo, hi = _metrics(points[(axis, levels[0])]), _metrics(points[(axis, levels[-1])])
+        for metric, nominal_value in base.items():
+            if metric in lo and metric in hi:
+                out.setdefault(metric, {})[axis] = {"low_level": levels[0], "high_level": levels[-1],
+                                                    "low": lo[metric] - nominal_value,
+                                                    "high": hi[metric] - nominal_value}
+    return out
+
+
+_COLUMNS = ("case_id", "base", "configuration", "axis", "factor", "value", "record", "status", "CS", "TS",
+            "magnitude", "direction", "newton_iterations")
+
+
+def write_reports(spec: SweepSpec, cases: list[Case], records: list[dict], out_dir: str,
+                  extra: dict | None = None, plots: bool = True) -> dict:
+    """Write summary.json, the CSV tables and the plots; return the summary."""
+    rs = rows(spec, records)
+    found = findings(spec, rs)
+    failed = [{"id": r["id"], "labels": r.get("labels", {}), "status": r.get("status"), "reason": r.get("reason")}
+              for r in records if r.get("status") != "ok"]
+    summary = {"config_hash": sweep_hash(cases), "versions": versions(), "n_cases": len(cases),
+               "n_failed": len(failed), "failed": failed,
+               "cases": [{"id": r["id"], "labels": r.get("labels", {}), "overrides": r.get("overrides", {}),
+                          "status": r.get("status"), "newton_iterations": r.get("newton_iterations"),
+                          "results": r.get("results", {})} for r in records],
+               "findings": found, **(extra or {})}
+    write_json(os.path.join(out_dir, "summary.json"), summary)
+    write_csv(os.path.join(out_dir, "cases.csv"), _COLUMNS, ([r[c] if r[c] is not None else "" for c in _COLUMNS]
+                                                            for r in rs))
+    write_csv(os.path.join(out_dir, "failed.csv"), ("id", "status", "reason"),
+              ([f["id"], f["status"], f["reason"]] for f in failed))
+    _write_findings_tables(found, out_dir)
+    if plots:
+        from . import plots as p
+        p.plot_all(found, out_dir)
+    return summary
+
+
+def _write_findings_tables(found: dict, out_dir: str) -> None:
+    if "strain_ranges_percent" in found:
+        write_csv(os.path.join(out_dir, "strain_ranges.csv"),
+                  ("posture", "CS_min", "CS_nominal", "CS_max", "TS_min", "TS_nominal", "TS_max"),
+                  ([name, *(per.get(k, {}).get(q, "") for k in _STRAINS for q in ("min", "nominal", "max"))]
+                   for name, per in found["strain_ranges_percent"].items()))
+    if "fingertip_forces" in found:
+        cols = ("nominal_magnitude", "magnitude_min", "magnitude_max", "largest_magnitude_change",
+                "nominal_direction", "direction_min", "direction_max", "largest_direction_change_deg")
+        write_csv(os.path.join(out_dir, "force_ranges.csv"), ("record", *cols),
+                  ([name, *(f.get(c, "") for c in cols)] for name, f in found["fingertip_forces"].items()))
+    if "configuration_effects" in found:
+        write_csv(os.path.join(out_dir, "configuration_effects.csv"),
+                  ("configuration", "record", "magnitude", "direction", "magnitude_change", "direction_change_deg"),
+                  ([c, name, e["magnitude"], e["direction"], e["magnitude_change"], e.get("direction_change_deg", "")]
+                   for c, per in found["configuration_effects"].items() for name, e in per.items()))
+    if "influence" in found:
+        write_csv(os.path.join(out_dir, "influence.csv"), ("metric", "axis", "low_level", "high_level", "low", "high"),
+                  ([m, a, v["low_level"], v["high_level"], v["low"], v["high"]]
+                   for m, per in found["influence"].items() for a, v in per.items()))

@@ -1,0 +1,74 @@
+"""Running a sweep: expand, skip what the store has, execute the rest, report.
+
+Records are stored as they arrive, in whatever order the executor finishes
+them; the reports are built from the store in the expansion order, so the
+output does not depend on the executor or on interruptions.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import sys
+import time
+from typing import TextIO
+
+from ..errors import ConfigError, ConfigProblem
+from ..results import write_json
+from .cases import chains, expand
+from .executors import executor_for
+from .progress import Progress
+from .report import write_reports
+from .spec import load_spec
+from .store import CaseStore
+
+__all__ = ["run_sweep"]
+
+log = logging.getLogger(__name__)
+
+
+def run_sweep(spec_path: str, out_dir: str, *, executor: str = "local", workers: int = 1,
+              scheduler: str | None = None, resume: bool = False, stream: TextIO | None = None,
+              plots: bool = True) -> dict:
+    """Run the sweep of ``spec_path`` into ``out_dir``; return the summary (also OUT/summary.json).
+
+    Raises
+    ------
+    ConfigError
+        The spec is invalid, ``workers`` < 1, or ``out_dir`` already holds
+        records of this sweep and ``resume`` is false.
+    """
+    if workers < 1:
+        raise ConfigError(ConfigProblem("--workers", workers, "must be at least 1", "integer >= 1"))
+    run = executor_for(executor)
+    spec = load_spec(spec_path)
+    cases = expand(spec)
+    store = CaseStore(os.path.join(out_dir, "cases"))
+    ids = {c.id for c in cases}
+    present = store.ids() & ids
+    if present and not resume:
+        raise ConfigError(ConfigProblem("--output", out_dir, f"already holds {len(present)} case records of "
+                                        "this sweep", "--resume to continue, or a new folder"))
+    finished = store.finished() & ids if resume else set()
+    todo = [c for c in cases if c.id not in finished]
+    write_json(os.path.join(out_dir, "sweep.json"),
+               {"spec": os.path.abspath(spec_path), "n_cases": len(cases),
+                "cases": [{"id": c.id, "base": c.base, "labels": c.labels} for c in cases]})
+    log.info("%d cases, %d finished before, %d to run (%s, %d workers)", len(cases), len(finished), len(todo),
+             executor, workers)
+    progress = Progress(len(cases), stream if stream is not None else sys.stderr, skipped=len(finished))
+    start = time.perf_counter()
+    for records in run(chains(todo, spec.warm_start), workers=workers, warm_start=spec.warm_start,
+                       scheduler=scheduler):
+        for record in records:
+            store.put(record)
+            if record["status"] != "ok":
+                log.warning("case %s %s: %s", record["id"], record["status"], record["reason"])
+        progress.update(len(records), sum(r["status"] != "ok" for r in records))
+    elapsed = time.perf_counter() - start
+    records = [store.get(c.id) or {"id": c.id, "base": c.base, "labels": c.labels, "overrides": c.overrides,
+                                   "status": "not_run", "reason": "no record after the run", "results": {}}
+               for c in cases]
+    extra = {"executor": executor, "workers": workers, "n_run": len(todo), "n_resumed": len(finished),
+             "wall_time_s": elapsed, "cases_per_s": len(todo) / elapsed if elapsed > 0 and todo else None,
+             "newton_iterations": sum(r.get("newton_iterations") or 0 for r in records)}
+    return write_reports(spec, cases, records, out_dir, extra, plots=plots)
