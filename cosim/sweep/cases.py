@@ -12,7 +12,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..config import config_hash, load_config, load_raw
+from ..config import apply_overrides, config_hash, load_config, load_raw
 from .spec import Axis, SweepSpec, base_value
 
 __all__ = ["Case", "expand", "case_id", "chains"]
@@ -96,7 +96,7 @@ def expand(spec: SweepSpec) -> list[Case]:
     cases: list[Case] = []
     configurations = dict(spec.configurations) or {"": {}}
     for name, base in spec.all_bases.items():
-        raw = load_raw(base.config)
+        raw = apply_overrides(load_raw(base.config), list(base.overrides.items()))
         bhash = config_hash(load_config(base.config))
         points, splits = _points(spec, raw), _splits(spec, raw)
         for (cname, cover), (pover, plabels), (sover, slabels) in itertools.product(

@@ -35,12 +35,24 @@ class WarmStart:
     posture. A neighbour's solution at the target posture is pulled back into
     the bone-following frames of that posture (its deviation from the rigid
     motion of the bones); the ramp's predictor pushes that deviation forward
-    with the frames of each intermediate posture, so the last posture step
-    starts exactly at the neighbour's equilibrium.
+    with the frames of each intermediate posture, so a step to the full
+    posture starts exactly at the neighbour's equilibrium. That guess only
+    pays if the ramp goes there in one step (with the default three steps the
+    intermediate guesses are worse than the cold predictor's and the solve
+    costs more), so a warm-started case takes its posture ramp in one step;
+    the ramp still halves the step if Newton fails from the guess.
     """
+
+    #: config overrides of a warm-started case (solver path only; the equilibrium is the same)
+    overrides = (("fem.solver.rotation_steps", 1),)
 
     def __init__(self) -> None:
         self._deviation: dict[str, np.ndarray] = {}
+
+    def covers(self, cfg) -> bool:
+        """Whether every posture of this config has a neighbour's solution."""
+        names = [p.name for p in getattr(cfg.study, "postures", ())]
+        return bool(names) and all(n in self._deviation for n in names)
 
     def initial_guess(self, model, name: str, posture: dict) -> np.ndarray | None:
         d = self._deviation.get(name)
@@ -75,10 +87,13 @@ def run_case(case: Case, warm: WarmStart | None = None) -> dict:
     root.addHandler(handler)
     record = {"id": case.id, "base": case.base, "base_hash": case.base_hash, "labels": case.labels,
               "overrides": case.overrides, "status": "failed", "reason": "", "results": {},
-              "warm_start": warm is not None}
+              "warm_start": False}
     try:
         cfg = load_config(case.config, overrides=list(case.overrides.items()))
         record["config_hash"] = config_hash(cfg)
+        if warm is not None and warm.covers(cfg):
+            cfg = load_config(case.config, overrides=[*case.overrides.items(), *warm.overrides])
+            record["warm_start"], record["warm_overrides"] = True, dict(warm.overrides)
         run = runner_for(study_type(cfg))
         extra = {"warm_start": warm} if warm is not None and "warm_start" in inspect.signature(run).parameters else {}
         with tempfile.TemporaryDirectory(prefix="cosim-case-") as scratch:

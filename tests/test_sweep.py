@@ -1,0 +1,236 @@
+"""Sweeps: spec errors, expansion, the store, kill-and-resume, and executor identity."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+
+from cosim.errors import ConfigError
+from cosim.sweep import expand, load_spec, run_sweep
+from cosim.sweep.report import write_reports
+from cosim.sweep.store import CaseStore
+from cosim.sweep.worker import run_case
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CONFIGS = os.path.join(ROOT, "configs")
+ISO = os.path.join(CONFIGS, "mbd_isometric.yaml")
+EDC_F0 = "mbd.muscles.EDC.max_isometric_force_N"
+REPORT = {"magnitude": "fingertip_sagittal.magnitude_N", "direction": "fingertip_sagittal.direction_deg"}
+
+
+def _write(folder, spec: dict, name: str = "sweep.yaml") -> str:
+    path = os.path.join(folder, name)
+    with open(path, "w", encoding="utf-8") as fh:
+        yaml.safe_dump(spec, fh)
+    return path
+
+
+def _small(folder) -> str:
+    """12 fast cases: EDC's F0 at 50/100/150 % x the 4 single-muscle cases of mbd_isometric."""
+    return _write(folder, {"base": os.path.relpath(ISO, folder), "report": REPORT,
+                           "axes": [{"path": EDC_F0, "relative": True, "values": [0.5, 1.0, 1.5]}]})
+
+
+# --------------------------------------------------------------------------------------
+# spec validation: one row per failure mode (key path, words of the message)
+
+SPEC_ERRORS = [
+    ({"axis": []}, "axis", "did you mean 'axes'"),
+    ({"mode": "one_at_time"}, "mode", "did you mean 'one_at_a_time'"),
+    ({"axes": [{"path": EDC_F0}]}, "axes[0]", "exactly one of values and range"),
+    ({"axes": [{"path": EDC_F0, "range": {"start": 1.5, "stop": 0.5, "step": 0.1}}]}, "axes[0].range.stop",
+     "must not be below start"),
+    ({"axes": [{"path": "mbd.muscles.EDC.max_isometric_forse_N", "values": [1.0]}]}, "axes[0]",
+     "did you mean 'max_isometric_force_N'"),
+    ({"axes": [{"path": "study.duration_s", "values": [-1.0]}]}, "axes[0]", "greater than 0"),
+    ({"axes": [{"path": "description", "relative": True, "values": [0.5]}]}, "axes[0].path", "not a number"),
+    ({"configurations": {"bad": {"mbd.gravity_m_s2": 9.81}}}, "configurations.bad", "list of 3 numbers"),
+]
+
+
+@pytest.mark.parametrize("extra, path, words", SPEC_ERRORS)
+def test_spec_errors_name_path_and_problem(tmp_path, extra, path, words):
+    spec = {"base": os.path.relpath(ISO, tmp_path), **extra}
+    with pytest.raises(ConfigError) as err:
+        load_spec(_write(tmp_path, spec))
+    assert any(p.path == path and words in str(p) for p in err.value.problems), str(err.value)
+    assert all(p.source == "sweep.yaml" for p in err.value.problems)
+
+
+def test_spec_needs_exactly_one_of_base_and_bases(tmp_path):
+    with pytest.raises(ConfigError, match="exactly one of base and bases"):
+        load_spec(_write(tmp_path, {}))
+    with pytest.raises(ConfigError, match="file not found"):
+        load_spec(_write(tmp_path, {"base": "no_such.yaml"}))
+
+
+# --------------------------------------------------------------------------------------
+# expansion
+
+def test_one_at_a_time_counts_relative_factors_and_splits(tmp_path):
+    spec = load_spec(_write(tmp_path, {
+        "base": ISO, "configurations": {"a": {}, "b": {"mbd.gravity_m_s2": [0, 0, 0]}},
+        "axes": [{"path": EDC_F0, "relative": True, "range": {"start": 0.5, "stop": 1.5, "step": 0.5}},
+                 {"path": "study.duration_s", "values": [0.5, 0.3]}]}))
+    cases = expand(spec)
+    # 2 configurations x (nominal + 2 EDC levels + 1 duration level) x 4 split cases
+    assert len(cases) == 2 * 4 * 4
+    assert len({c.id for c in cases}) == len(cases)
+    nominal_f0 = yaml.safe_load(open(os.path.join(CONFIGS, "finger.yaml")))["mbd"]["muscles"]["EDC"][
+        "max_isometric_force_N"]
+    low = [c for c in cases if c.labels.get("factor") == 0.5]
+    assert low and all(c.overrides[EDC_F0] == pytest.approx(0.5 * nominal_f0) for c in low)
+    assert {c.labels["split"] for c in cases} == {"EDC", "EI", "FPI", "LUM"}
+    assert all(len(c.overrides["study.cases"]) == 1 for c in cases)
+    assert [c.id for c in expand(spec)] == [c.id for c in cases]  # ids name the computation
+
+
+def test_factorial_counts_and_no_split(tmp_path):
+    spec = load_spec(_write(tmp_path, {
+        "base": ISO, "mode": "factorial", "split": False,
+        "axes": [{"path": EDC_F0, "relative": True, "values": [0.5, 1.0, 1.5]},
+                 {"path": "study.duration_s", "values": [0.5, 0.3]}]}))
+    cases = expand(spec)
+    assert len(cases) == 6 and all("study.cases" not in c.overrides for c in cases)
+
+
+def test_shipped_modulus_sweep_strain_part(tmp_path):
+    """The strain half of configs/sweep_modulus.yaml: 5 regions x 10 levels + nominal, 9 postures."""
+    raw = yaml.safe_load(open(os.path.join(CONFIGS, "sweep_modulus.yaml")))
+    raw["bases"] = {"strain": {**raw["bases"]["strain"],
+                               "config": os.path.join(CONFIGS, raw["bases"]["strain"]["config"])}}
+    cases = expand(load_spec(_write(tmp_path, raw)))
+    assert len(cases) == (5 * 10 + 1) * 9
+
+
+@pytest.mark.parametrize("name, n", [("sweep_modulus.yaml", (5 * 10 + 1) * (9 + 4)), ("sweep_adhesion.yaml", 16)])
+def test_shipped_sweeps_expand(name, n):
+    if not os.path.isfile(os.path.join(CONFIGS, "validate_fingertip.yaml")):
+        pytest.skip("configs/validate_fingertip.yaml (the cosimulated fingertip study) is not present")
+    assert len(expand(load_spec(os.path.join(CONFIGS, name)))) == n
+
+
+# --------------------------------------------------------------------------------------
+# store and failure records
+
+def test_store_write_is_atomic_and_resume_skips_only_ok(tmp_path, monkeypatch):
+    store = CaseStore(str(tmp_path / "cases"))
+    store.put({"id": "a", "status": "ok"})
+    store.put({"id": "b", "status": "failed", "reason": "x"})
+
+    def crash(src, dst):
+        raise OSError("killed while renaming")
+    monkeypatch.setattr(os, "replace", crash)
+    with pytest.raises(OSError):
+        store.put({"id": "c", "status": "ok"})
+    monkeypatch.undo()
+    assert sorted(os.listdir(store.folder)) == ["a.json", "b.json"]  # no partial record, no temp file
+    (tmp_path / "cases" / ".tmp-stale.json").write_text("{")           # as a SIGKILL mid-write leaves
+    store = CaseStore(str(tmp_path / "cases"))
+    assert store.ids() == {"a", "b"} and store.finished() == {"a"}
+    assert not any(f.startswith(".tmp-") for f in os.listdir(store.folder))
+
+
+def test_failed_case_keeps_its_reason_and_is_listed(tmp_path):
+    from cosim.sweep.cases import Case
+    bad = run_case(Case("x1", "iso", ISO, "h", {"study.cases[0].posture_deg.pip": 500}, {"base": "iso"}))
+    assert bad["status"] == "failed" and "posture outside the joint limits" in bad["reason"]
+    spec = load_spec(_small(tmp_path))
+    summary = write_reports(spec, expand(spec)[:1], [bad], str(tmp_path), plots=False)
+    assert summary["n_failed"] == 1 and summary["failed"][0]["id"] == "x1"
+    assert "posture outside" in summary["failed"][0]["reason"]
+
+
+# --------------------------------------------------------------------------------------
+# whole sweeps: uninterrupted, killed and resumed, under Dask
+
+def _results(summary: dict) -> dict:
+    return {c["id"]: c["results"] for c in summary["cases"]}
+
+
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("sweep_ref")
+    spec = _small(str(folder))
+    summary = run_sweep(spec, str(folder / "out"), workers=2, plots=False)
+    return spec, summary
+
+
+def test_uninterrupted_run_writes_the_summary(reference_run):
+    _, summary = reference_run
+    assert {"config_hash", "versions", "n_cases", "n_failed", "failed", "cases"} <= set(summary)
+    assert summary["n_cases"] == 12 and summary["n_failed"] == 0
+    assert all(set(c) >= {"overrides", "results"} for c in summary["cases"])
+    edc = summary["findings"]["fingertip_forces"]["EDC"]
+    assert edc["largest_magnitude_change"] == pytest.approx(0.5 * edc["nominal_magnitude"], rel=1e-6)
+
+
+def _cli_env() -> dict:
+    return {**os.environ, "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
+
+
+def test_sigkill_then_resume_gives_every_case_once_with_identical_values(reference_run, tmp_path):
+    spec, reference = reference_run
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "cosim.cli", "sweep", spec, "-o", str(out), "--workers", "1"]
+    proc = subprocess.Popen(cmd, env=_cli_env(), cwd=ROOT, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if out.joinpath("cases").is_dir() and len(list(out.joinpath("cases").glob("*.json"))) >= 3:
+                break
+            time.sleep(0.05)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its pool workers, mid-run
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the sweep finished before it could be killed"
+    n_before = len(list(out.joinpath("cases").glob("*.json")))
+    assert 3 <= n_before < 12
+    again = subprocess.run(cmd + ["--resume"], env=_cli_env(), cwd=ROOT, capture_output=True, text=True,
+                           timeout=120)
+    assert again.returncode == 0, again.stderr
+    summary = json.loads(out.joinpath("summary.json").read_text())
+    assert summary["n_resumed"] == n_before and summary["n_run"] == 12 - n_before
+    ids = [c["id"] for c in summary["cases"]]
+    assert len(ids) == len(set(ids)) == 12
+    assert sorted(os.listdir(out / "cases")) == sorted(f"{i}.json" for i in ids)
+    assert _results(summary) == _results(reference)
+
+
+def test_dask_local_cluster_matches_the_local_pool(reference_run, tmp_path):
+    pytest.importorskip("dask.distributed")
+    spec, reference = reference_run
+    summary = run_sweep(spec, str(tmp_path / "out"), executor="dask", workers=2, plots=False)
+    assert summary["n_failed"] == 0
+    assert _results(summary) == _results(reference)
+
+
+def test_rerun_without_resume_refuses_to_mix_records(reference_run, tmp_path):
+    spec, _ = reference_run
+    store = CaseStore(str(tmp_path / "out" / "cases"))
+    store.put({"id": expand(load_spec(spec))[0].id, "status": "ok"})
+    with pytest.raises(ConfigError, match="--resume"):
+        run_sweep(spec, str(tmp_path / "out"))
+
+
+@pytest.mark.slow
+def test_warm_start_saves_newton_iterations_and_keeps_the_strains(tmp_path):
+    strain = os.path.join(CONFIGS, "validate_strain.yaml")
+    posture = yaml.safe_load(open(strain))["study"]["postures"][4]
+    spec = {"bases": {"s": {"config": strain, "overrides": {"study.write_fields": False, "study.postures": [posture]}}},
+            "axes": [{"path": "fem.regions.lateral_bands.modulus_MPa", "relative": True, "values": [1.2, 1.3]}]}
+    cold = run_sweep(_write(tmp_path, spec, "cold.yaml"), str(tmp_path / "cold"), workers=1, plots=False)
+    warm = run_sweep(_write(tmp_path, {**spec, "warm_start": True}, "warm.yaml"), str(tmp_path / "warm"),
+                     workers=1, plots=False)
+    last = [{c["labels"].get("factor"): c for c in s["cases"]}[1.3] for s in (cold, warm)]
+    assert last[1]["newton_iterations"] < 0.8 * last[0]["newton_iterations"]
+    a, b = (c["results"]["posture_5"]["strain_percent"] for c in last)
+    assert a == pytest.approx(b, abs=1e-6)
