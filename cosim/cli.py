@@ -66,7 +66,9 @@ def cmd_export_osim(args) -> int:
 def cmd_config_reference(args) -> int:
     from .config import Config
     from .schema import reference
-    print("\n".join(["# Config reference", "", *reference(Config)]))
+    from .sweep.spec import SweepSpec
+    print("\n".join(["# Config reference", "", *reference(Config), "", "## Sweep files (`cosim sweep`)", "",
+                     *reference(SweepSpec)]))
     return 0
 
 
