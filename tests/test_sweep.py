@@ -147,6 +147,30 @@ def test_failed_case_keeps_its_reason_and_is_listed(tmp_path):
     assert "posture outside" in summary["failed"][0]["reason"]
 
 
+def test_progress_shows_count_rate_eta_on_a_tty_only():
+    import io
+    from cosim.sweep.progress import Progress
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+    tty, pipe = Tty(), io.StringIO()
+    for stream in (tty, pipe):
+        bar = Progress(4, stream, skipped=1)
+        bar.update(1)
+        bar.update(2, n_failed=1)
+    assert "[2/4]" in tty.getvalue() and "cases/s" in tty.getvalue() and "ETA" in tty.getvalue()
+    assert "1 failed" in tty.getvalue() and tty.getvalue().endswith("\n")
+    assert pipe.getvalue() == ""
+
+
+def test_unknown_executor_suggests_the_closest():
+    from cosim.sweep.executors import executor_for
+    with pytest.raises(ConfigError, match="did you mean 'dask'") as err:
+        executor_for("dusk")
+    assert err.value.allowed == "local | dask"
+
+
 # --------------------------------------------------------------------------------------
 # whole sweeps: uninterrupted, killed and resumed, under Dask
 
