@@ -19,6 +19,10 @@ axes:
   - {path: fem.regions.central_slip.modulus_MPa, relative: true, range: {start: 0.5, stop: 1.5, step: 0.1}}
   - {path: fem.regions.terminal_slip.modulus_MPa, relative: true, range: {start: 0.5, stop: 1.5, step: 0.1}}
 split: true
+# Each region's levels run in sequence in one worker, each FE solve starting from the
+# previous level's solution (one posture step instead of the three-step ramp): fewer Newton
+# iterations, same equilibria to solver tolerance (benchmarks/sweep.py measures both).
+warm_start: true
 report:
   strain: strain_percent
   magnitude: cosimulated.magnitude_N
