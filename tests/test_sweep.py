@@ -258,3 +258,12 @@ def test_warm_start_saves_newton_iterations_and_keeps_the_strains(tmp_path):
     assert last[1]["newton_iterations"] < 0.8 * last[0]["newton_iterations"]
     a, b = (c["results"]["posture_5"]["strain_percent"] for c in last)
     assert a == pytest.approx(b, abs=1e-6)
+
+
+def test_dask_existing_scheduler_address(reference_run, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    spec, reference = reference_run
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster:
+        summary = run_sweep(spec, str(tmp_path / "out"), executor="dask", scheduler=cluster.scheduler_address,
+                            plots=False)
+    assert _results(summary) == _results(reference)

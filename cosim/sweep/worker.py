@@ -18,7 +18,6 @@ import traceback
 import numpy as np
 
 from ..config import config_hash, load_config
-from ..errors import CosimError
 from ..runner import study_type
 from ..studies import runner_for
 from .cases import Case
@@ -102,7 +101,7 @@ def run_case(case: Case, warm: WarmStart | None = None) -> dict:
         record["status"], record["reason"] = _status(summary)
         its = [c["newton_iterations"] for c in summary.get("cases", []) if "newton_iterations" in c]
         record["newton_iterations"] = int(sum(its)) if its else None
-    except (CosimError, ArithmeticError, ValueError, RuntimeError, OSError, KeyError) as exc:
+    except Exception as exc:  # noqa: BLE001 - whatever a case raises stays in its record; the sweep goes on
         record["reason"] = f"{type(exc).__name__}: {exc}"
         record["traceback"] = traceback.format_exc(limit=8)
     finally:
