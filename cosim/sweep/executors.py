@@ -66,9 +66,12 @@ def run_dask(tasks: list[list[Case]], *, workers: int, warm_start: bool,
     except ImportError:
         raise ConfigError(ConfigProblem("--executor", "dask", "dask.distributed is not installed",
                                         'pip install "finger-cosim[dask]"')) from None
+    # distributed logs every connection at INFO; keep the sweep's own log readable unless debugging
+    logging.getLogger("distributed").setLevel(
+        logging.DEBUG if logging.getLogger().getEffectiveLevel() <= logging.DEBUG else logging.WARNING)
     with _single_threaded_children():
         cluster = None if scheduler else LocalCluster(n_workers=workers, threads_per_worker=1,
-                                                      processes=True, dashboard_address=None)
+                                                      processes=True, dashboard_address=":0")
         client = Client(scheduler or cluster)
         try:
             futures = [client.submit(run_task, t, warm_start, pure=False) for t in tasks]
