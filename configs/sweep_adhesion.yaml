@@ -5,7 +5,10 @@
 # cosim sweep configs/sweep_adhesion.yaml -o out/sweep_adhesion
 description: fingertip forces with and without the radial/ulnar adhesions and the joint capsule
 
-base: validate_fingertip.yaml
+bases:
+  fingertip:
+    config: validate_fingertip.yaml
+    overrides: {study.write_fields: false}
 configurations:
   all_adhesions: {}
   no_radial_ulnar:

@@ -11,6 +11,7 @@ bases:
     overrides: {study.write_fields: false}
   fingertip:
     config: validate_fingertip.yaml
+    overrides: {study.write_fields: false}
 mode: one_at_a_time
 axes:
   - {path: fem.regions.central_band.modulus_MPa, relative: true, range: {start: 0.5, stop: 1.5, step: 0.1}}
