@@ -234,7 +234,7 @@ fem:
   # ramps in over +-0.05 mm of the surface (C2 law, fem.contact) instead of jumping, which stops
   # grazing nodes (EDC tendon on the metacarpal, slips on the phalanges) from chattering in Newton;
   # it moves the contact surface by at most 0.05 mm, under 1 % of the moment arms.
-  contact: {penalty_N_per_mm: 150.0, smoothing_mm: 0.1}
+  contact: {penalty_per_mm2_N_per_mm: 130.0, smoothing_mm: 0.1}
   tendons:
     EDC: {line_of_action: [-1.0, 0.0, 0.0]}
     FPI: {line_of_action: [-1.0, -0.1, -0.3]}

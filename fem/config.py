@@ -80,8 +80,22 @@ class SpringGroupConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class ContactConfig:
+    """Frictionless penalty contact; the penalty is per unit area of the sheet's bone side.
+
+    Each bone-side node gets ``penalty_per_mm2`` times its tributary area in mm^2
+    (``ApparatusMesh.node_area``), so the contact pressure at a given penetration, and
+    hence the penetration and the smoothed contact surface, do not depend on the mesh
+    (a penalty per node stiffens the contact as 1 / size^2 under refinement).
+    """
+
+    _renamed = {"penalty_N_per_mm": "penalty_per_mm2_N_per_mm (now per mm^2 of bone-side surface, "
+                                    "not per node)"}
+
     enabled: bool = setting(Boolean(), True, doc="frictionless sliding contact on the bones")
-    penalty: float = setting(Number("N_per_mm", gt=0), 150.0e3, doc="penalty stiffness per contact node")
+    penalty_per_mm2: float = setting(Number("N_per_mm", gt=0), 130.0e3, doc="penalty stiffness of one "
+                                     "square millimetre of the sheet's bone-side surface (a node gets it "
+                                     "times its tributary area in mm^2): the contact pressure per unit "
+                                     "penetration, numerically in N/mm^3")
     smoothing: float = setting(Number("mm", ge=0), 1.0e-4, doc="width of the band around zero penetration over "
                                "which the penalty stiffness ramps from 0 to its full value (C2 penalty, "
                                "fem.contact); 0: the plain penalty k max(g, 0)")

@@ -72,14 +72,17 @@ def penalty_law(g: np.ndarray, penalty: float, smoothing: float = 0.0):
     return e, f, s
 
 
-def contact_terms(x: np.ndarray, poses: dict, capsules: tuple[Capsule, ...], penalty: float,
+def contact_terms(x: np.ndarray, poses: dict, capsules: tuple[Capsule, ...], penalty,
                   smoothing: float = 0.0) -> ContactTerms:
     """Penalty contact of nodes ``x`` (M, 3) [m] with the bone capsules at ``poses``.
 
+    ``penalty`` [N/m] is one stiffness for every node or one per node (M,) (the
+    apparatus gives each node the penalty per area times its tributary area).
     ``smoothing`` [m] is the width of the band around g = 0 over which the penalty
     stiffness ramps up (module docstring); 0 gives the plain penalty k max(g, 0).
     ``max_penetration`` is the largest geometric penetration g > 0 [m].
     """
+    k_node = np.broadcast_to(np.asarray(penalty, dtype=float), (len(x),))
     M = len(x)
     force = np.zeros((M, 3))
     hess = np.zeros((M, 3, 3))
@@ -100,7 +103,7 @@ def contact_terms(x: np.ndarray, poses: dict, capsules: tuple[Capsule, ...], pen
             n_loc = rel[hit] / d[hit, None]
             n = n_loc @ R.T                  # world outward normals
             gh = g[hit]
-            e_h, f_h, s_h = penalty_law(gh, penalty, smoothing)
+            e_h, f_h, s_h = penalty_law(gh, k_node[hit], smoothing)
             energy += float(e_h.sum())
             max_pen = max(max_pen, float(gh.max()))
             f_node = f_h[:, None] * n

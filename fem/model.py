@@ -2,7 +2,8 @@
 
 Formulation: a solid shell (``layers`` of trilinear hexahedra through the
 thickness, see :mod:`meshes.apparatus`) of Saint Venant–Kirchhoff material
-per region, total Lagrangian, geometrically nonlinear (:mod:`fem.forms`);
+per region, total Lagrangian, geometrically nonlinear (:mod:`fem.forms`), with
+assumed natural transverse shear strains against shear locking (:mod:`fem.shell`);
 the thickness gives bending stiffness, so slack or compressed parts stay
 solvable. On it act tension-only springs to the bones (:mod:`fem.springs`),
 frictionless penalty contact with the bone capsules (:mod:`fem.contact`) and
@@ -17,7 +18,8 @@ plus the tendon guides (linear springs across each tendon's line of action at
 its end, fixed to the metacarpal), so the equilibrium is dPi/du = 0 and the moment the apparatus exerts about
 joint j is M_j = -dPi/dq_j at equilibrium (flexion positive), computed from
 the spring and contact forces on the bones distal to j. W_contact is the
-smoothed penalty of :mod:`fem.contact` (``fem.contact.penalty`` and ``smoothing``).
+smoothed penalty of :mod:`fem.contact` (``fem.contact.penalty_per_mm2``, given per unit
+area and shared by the bone-side nodes by tributary area, and ``smoothing``).
 
 :func:`potential` gives Pi, its gradient and Hessian (the springs, contact and
 guides only touch each node's diagonal 3x3 block, added straight into the
@@ -35,6 +37,7 @@ from cosim.anatomy import DISTAL_SEGMENTS, SEGMENTS, Anatomy, joint_axes, segmen
 from .config import REGIONS, FemConfig
 from .contact import Capsule, bone_capsules, contact_terms
 from .forms import assemble_svk, lame
+from .shell import ans_energy, assemble_ans
 from .springs import SpringSet, build_springs, spring_terms
 
 __all__ = ["FEModel", "Potential", "build_fe_model", "potential", "potential_energy", "joint_moments", "node_positions",
@@ -55,6 +58,7 @@ class FEModel:
     springs: SpringSet
     capsules: tuple[Capsule, ...]
     contact_nodes: np.ndarray    # nodes checked for contact (bone side)
+    contact_penalty: np.ndarray  # (M,) penalty stiffness of each contact node [N/m]
     tendon_nodes: dict           # tendon name -> node indices of its end face
 
     @property
@@ -81,11 +85,16 @@ def build_fe_model(anatomy: Anatomy, cfg: FemConfig) -> FEModel:
     lam, mu = lame(E, nu)
     dofs = np.asarray(basis.nodal_dofs).T.copy()
     rest = segment_poses(anatomy, {})
-    springs = build_springs(anatomy, cfg.springs, mesh.node_sets, mesh.points, rest)
+    springs = build_springs(anatomy, cfg.springs, mesh.node_sets, mesh.points, rest, mesh.node_area)
+    contact_nodes = np.asarray(mesh.node_sets["inner_surface"])
     return FEModel(anatomy=anatomy, config=cfg, mesh=mesh, basis=basis, lam=np.asarray(lam),
                    mu=np.asarray(mu), dofs=dofs, springs=springs, capsules=bone_capsules(anatomy),
-                   contact_nodes=np.asarray(mesh.node_sets["inner_surface"]),
+                   contact_nodes=contact_nodes,
+                   contact_penalty=cfg.contact.penalty_per_mm2 * mesh.node_area[contact_nodes] / _MM2,
                    tendon_nodes={t: np.asarray(mesh.node_sets[f"{t}_end"]) for t in cfg.tendons})
+
+
+_MM2 = 1.0e-6  # m^2: the contact penalty is given per square millimetre
 
 
 def node_positions(model: FEModel, u: np.ndarray) -> np.ndarray:
@@ -158,17 +167,7 @@ _PATTERNS: dict = {}  # id(model) -> (weak reference, pattern): FEModel is not h
 
 def _svk_energy(model: FEModel, u: np.ndarray) -> float:
     """Strain energy alone (no residual or tangent): the cheap evaluation for line searches."""
-    try:
-        from .forms import _kernel
-        k = _kernel(model.basis)
-        nel, _, nb, _ = k.grads.shape
-        ue = np.asarray(u, dtype=float)[k.edofs].reshape(nel, 1, nb, 3)
-        F = np.matmul(ue.transpose(0, 1, 3, 2), k.grads) + np.eye(3)
-    except (ImportError, AttributeError):  # kernel internals changed: take the full assembly
-        return assemble_svk(model.basis, u, model.lam, model.mu)[0]
-    E = 0.5 * (np.matmul(F.transpose(0, 1, 3, 2), F) - np.eye(3))
-    trE = np.trace(E, axis1=2, axis2=3)
-    return float(np.sum(k.dx * (0.5 * model.lam[:, None] * trE ** 2 + model.mu[:, None] * np.sum(E * E, axis=(2, 3)))))
+    return ans_energy(model.basis, u, model.lam, model.mu)
 
 
 def _guides(model: FEModel):
@@ -188,7 +187,7 @@ def potential_energy(model: FEModel, u: np.ndarray, posture: dict, load: np.ndar
     s = model.springs
     total = _svk_energy(model, u) + spring_terms(x[s.node], poses, s).energy - float(load @ u)
     if model.config.contact.enabled:
-        total += contact_terms(x[model.contact_nodes], poses, model.capsules, model.config.contact.penalty,
+        total += contact_terms(x[model.contact_nodes], poses, model.capsules, model.contact_penalty,
                                model.config.contact.smoothing).energy
     for nodes, k, P in _guides(model):
         across = u[model.dofs[nodes]] @ P
@@ -201,7 +200,7 @@ def potential(model: FEModel, u: np.ndarray, posture: dict, load: np.ndarray) ->
     ``posture`` [rad] and dead load vector ``load`` [N]."""
     indptr, indices, slots = _pattern(model)
     poses = segment_poses(model.anatomy, posture)
-    w_el, r, K = assemble_svk(model.basis, u, model.lam, model.mu)
+    w_el, r, K = assemble_ans(model.basis, u, model.lam, model.mu)
     K = K.tocsr()
     if K.indices is not indices:  # the kernel's cached pattern arrays: nothing to check
         if not K.has_sorted_indices:
@@ -218,7 +217,7 @@ def potential(model: FEModel, u: np.ndarray, posture: dict, load: np.ndarray) ->
     ct = None
     if model.config.contact.enabled:
         cn = model.contact_nodes
-        ct = contact_terms(x[cn], poses, model.capsules, model.config.contact.penalty,
+        ct = contact_terms(x[cn], poses, model.capsules, model.contact_penalty,
                            model.config.contact.smoothing)
         r[model.dofs[cn]] -= ct.force
         block_slots.append(slots[cn])

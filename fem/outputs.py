@@ -17,17 +17,29 @@ from .solve import FESolution
 __all__ = ["slip_strains", "region_strains", "state_report", "write_fields", "principal_strains"]
 
 
+def _mid_surface_point(model: FEModel, x: np.ndarray, node: int) -> np.ndarray:
+    """Mean position of a bone-side node's column through the thickness: the shell mid-surface point."""
+    n2 = int(np.sum(model.mesh.layer == 0))
+    column = node + n2 * np.arange(int(model.mesh.layer.max()) + 1)
+    return x[column].mean(axis=0)
+
+
 def _span(model: FEModel, u: np.ndarray, a: str, b: str) -> float:
     x = node_positions(model, u)
-    na, nb = model.mesh.node_sets[a][0], model.mesh.node_sets[b][0]
-    return float(np.linalg.norm(x[nb] - x[na]))
+    pa, pb = (_mid_surface_point(model, x, model.mesh.node_sets[n][0]) for n in (a, b))
+    return float(np.linalg.norm(pb - pa))
 
 
 def slip_strains(model: FEModel, sol: FESolution) -> dict[str, float]:
     """Relative longitudinal slip strains [-] of Eq. 1 of seed 001: (l_f - l_o) / l_o.
 
-    l is the distance between the proximal and distal nodes spanning the slip, loaded
-    (l_f) and unloaded (l_o) in the same posture.
+    l is the distance between the proximal and distal points spanning the slip, loaded
+    (l_f) and unloaded (l_o) in the same posture. The points are on the mid-surface (the
+    mean of the midline node's column through the thickness), as the nodes of the
+    reference study's shell mesh are: the bone-side node at the insertion line is held by
+    the bonded insertion springs while the dorsal one is not, so either face alone adds a
+    through-thickness shear at the bonded edge (inner minus outer CS strain about 0.1 %
+    strain at posture 3) that depends on the element size.
     """
     out = {}
     for key, (a, b) in {"CS": ("cs_proximal", "cs_distal"), "TS": ("ts_proximal", "ts_distal")}.items():

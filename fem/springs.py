@@ -7,6 +7,13 @@ gap and the spring only pulls when the node lifts off or slides away (its
 stiffness to sliding starts at zero and grows with the slide). A ``node``
 anchor sits at the node's rest position (L0 = 0): a bonded insertion, stiff
 in every direction from the start.
+
+A group's stiffness is shared by its nodes in proportion to the bone-side
+area each stands for (``ApparatusMesh.node_area``): the group is a uniform
+attachment per unit area, so its distribution over the site does not change
+with the mesh (equal shares would give the site's edge nodes, which own half
+an interior node's area, twice their due, a share that shrinks as the mesh is
+refined).
 """
 from __future__ import annotations
 
@@ -45,8 +52,9 @@ class SpringSet:
 
 
 def build_springs(anatomy: Anatomy, springs_cfg: dict, node_sets: dict, rest_points: np.ndarray,
-                  rest_poses: dict) -> SpringSet:
-    """Springs of every enabled group; a group's stiffness is shared equally by its nodes."""
+                  rest_poses: dict, node_area: np.ndarray | None = None) -> SpringSet:
+    """Springs of every enabled group; a group's stiffness is shared by its nodes in proportion
+    to ``node_area`` (N,) (module docstring), equally if it is ``None``."""
     groups, group, node, bone, anchor, rest, stiff = [], [], [], [], [], [], []
     for name, cfg in springs_cfg.items():
         if not cfg.enabled:
@@ -68,7 +76,8 @@ def build_springs(anatomy: Anatomy, springs_cfg: dict, node_sets: dict, rest_poi
         bone += [SEGMENTS.index(seg)] * len(nodes)
         anchor += list(surface)
         rest += list(np.linalg.norm(y - surface, axis=1))
-        stiff += [cfg.stiffness / len(nodes)] * len(nodes)
+        share = np.ones(len(nodes)) if node_area is None else np.asarray(node_area)[nodes]
+        stiff += list(cfg.stiffness * share / share.sum())
     return SpringSet(groups=tuple(groups), group=np.array(group, int), node=np.array(node, int),
                      bone=np.array(bone, int), anchor=np.array(anchor, float).reshape(-1, 3),
                      rest_length=np.array(rest, float), stiffness=np.array(stiff, float))

@@ -40,7 +40,7 @@ end face of each tendon, all layers (tendon loads). Bone side (layer 0) only:
 proximal phalanx, s > 0 / s < 0), ``joint_capsule`` (central band/slip nodes within
 ``CAPSULE_HALF`` of the PIP centre), ``central_slip_insertion`` / ``terminal_slip_insertion``
 (slip nodes within ``INSERTION_BAND`` proximal of the insertion line), ``sagittal_band_anchor``
-(hood nodes with |s| within one element size of ``hood_half_width``, at or proximal to
+(hood nodes with |s| within ``SAGITTAL_ANCHOR`` of ``hood_half_width``, at or proximal to
 the MCP centre); and, for the slip
 strains of Eq. 1 of the reference study, ``cs_proximal``, ``cs_distal``, ``ts_proximal``,
 ``ts_distal``: the one midline node (s = 0) at each end of the central and terminal slip.
@@ -62,6 +62,11 @@ __all__ = ["ApparatusMesh", "build_apparatus_mesh", "write_pattern_msh", "patter
 BLEND = 0.003            #: half the (minimum) length of the bone-radius blend at a joint [m]
 CAPSULE_HALF = 0.003     #: joint_capsule: central band/slip nodes within this of the PIP [m]
 INSERTION_BAND = 0.002   #: insertion sets: nodes this far proximal of the insertion line [m]
+#: sagittal_band_anchor: hood nodes within this arc of the hood's lateral edge [m]. A fixed width
+#: (the mesh follows its inner edge) rather than one element: the anchored strip, and so the hood's
+#: lateral restraint, is then the same at every mesh size (1.5 mm: the old one-element strip at
+#: the default mesh).
+SAGITTAL_ANCHOR = 0.0015
 #: Reference (xi, eta, zeta) of each hex node: ``skfem.ElementHex1.doflocs``, so that ``MeshHex``
 #: has detDF > 0 (the node order drawn in MeshHex's docstring is its point inversion, detDF < 0).
 #: xi runs along x, eta along s, zeta outwards through the thickness.
@@ -83,6 +88,7 @@ class ApparatusMesh:
     node_sets: dict           # name -> sorted node indices
     pattern: np.ndarray       # (N, 2) flat (x, s) of each node's inner-surface projection
     layer: np.ndarray         # (N,) 0 = bone side, ..., layers = outer surface
+    node_area: np.ndarray     # (N,) tributary area on the bone-side surface [m^2], 0 off layer 0
 
     def to_meshio(self):
         import meshio
@@ -178,10 +184,12 @@ def pattern_polygons(anatomy, geometry) -> dict[str, list[np.ndarray]]:
             "sagittal_band": [hood],
             "central_slip": [_rect(lm["cs_start"], lm["cs_end"], -cb, cb)],
             "terminal_slip": [_rect(lm["ts_start"], lm["ts_end"], -ts, ts)],
-            # the bonded insertion zones: the mesh follows their proximal edges, so the bonded
-            # length is INSERTION_BAND whatever the element size
+            # the bonded insertion zones and the sagittal band anchor strip (radial half; the
+            # pattern is mirrored): the mesh follows their edges, so the bonded length is
+            # INSERTION_BAND and the anchored width SAGITTAL_ANCHOR whatever the element size
             "zones": [_rect(lm["cs_end"] - INSERTION_BAND, lm["cs_end"], -cb, cb),
-                      _rect(lm["ts_end"] - INSERTION_BAND, lm["ts_end"], -ts, ts)]}
+                      _rect(lm["ts_end"] - INSERTION_BAND, lm["ts_end"], -ts, ts),
+                      _rect(lm["hood_start"], lm["mcp"], H - SAGITTAL_ANCHOR, H)]}
 
 
 def _check_geometry(anatomy, geometry) -> None:
@@ -385,7 +393,7 @@ def _node_sets(pattern2, quads, region, anatomy, geometry, size, layers):
         "central_slip_insertion": inr["central_slip"] & (x >= lm["cs_end"] - INSERTION_BAND - tol),
         "terminal_slip_insertion": inr["terminal_slip"] & (x >= lm["ts_end"] - INSERTION_BAND - tol),
         # the sagittal bands reach the volar plate at the MCP level, not over the proximal phalanx
-        "sagittal_band_anchor": (inr["sagittal_band"] & (np.abs(s) >= g.hood_half_width - size - tol)
+        "sagittal_band_anchor": (inr["sagittal_band"] & (np.abs(s) >= g.hood_half_width - SAGITTAL_ANCHOR - tol)
                                  & (x <= lm["mcp"] + tol)),
     }
     tendon = lambda o, w: near(lm["intrinsic_end"]) & (np.abs(s - o) <= w / 2 + tol)  # noqa: E731
@@ -405,6 +413,19 @@ def _node_sets(pattern2, quads, region, anatomy, geometry, size, layers):
     return sets
 
 
+def _tributary_area(inner: np.ndarray, quads: np.ndarray) -> np.ndarray:
+    """Area of the bone-side surface owned by each node: a quarter of each adjacent quad.
+
+    Why: springs and contact act on this surface; weighting them by the area a node
+    stands for (the lumped integral of its bilinear shape function, exact for
+    parallelograms) makes a per-area law independent of the mesh, which equal shares
+    per node are not (edge and corner nodes own a half and a quarter of an interior one).
+    """
+    p = inner[quads]
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1]), axis=1)
+    return np.bincount(quads.ravel(), np.repeat(area / 4, 4), minlength=len(inner))
+
+
 def _frozen(a):
     a = np.ascontiguousarray(a)
     a.setflags(write=False)
@@ -420,10 +441,12 @@ def build_apparatus_mesh(anatomy, fem_cfg) -> ApparatusMesh:
     hexes = _hexes(quads, n2, layers)
     _check_hexes(points, hexes)
     sets = _node_sets(pattern2, quads, region2, anatomy, fem_cfg.geometry, fem_cfg.mesh.size, layers)
+    area = np.zeros(len(points))
+    area[:n2] = _tributary_area(points[:n2], quads)
     return ApparatusMesh(points=_frozen(points), hexes=_frozen(hexes), region=_frozen(np.tile(region2, layers)),
                          node_sets={k: _frozen(v) for k, v in sets.items()},
                          pattern=_frozen(np.tile(pattern2, (layers + 1, 1))),
-                         layer=_frozen(np.repeat(np.arange(layers + 1), n2)))
+                         layer=_frozen(np.repeat(np.arange(layers + 1), n2)), node_area=_frozen(area))
 
 
 def write_pattern_msh(anatomy, fem_cfg, path) -> None:

@@ -30,8 +30,12 @@ What is checked (measured errors are printed; run ``pytest -s`` to see them):
    ``Pi*(q) = min_u Pi(u; q)`` with a re-solve at ``q +- h`` (equal to it at equilibrium).
 4. Tension-only springs carry nothing in compression in the apparatus, and a rigid rotation
    of the whole apparatus mesh is strain- and stress-free.
-5. (slow) Mesh refinement of the slip strains of Eq. 1 at posture 3 of Table 2: currently
-   fails for the central slip (3.6 % between 1.0 and 0.75 mm; TS 0.6 %), marked ``xfail(strict=True)``.
+5. (slow) Mesh refinement of the slip strains of Eq. 1 at posture 3 of Table 2 (mesh 1.5, 1.0,
+   0.75 and 0.6 mm): under 2 % change between successive levels from 1.0 mm on. What made them
+   converge: assumed natural transverse shear strains (:mod:`fem.shell`, no shear locking),
+   spring and contact stiffness per unit area (:mod:`fem.springs`, ``fem.contact.penalty_per_mm2``),
+   a fixed-width sagittal band anchor strip and the Eq. 1 points on the mid-surface
+   (:func:`fem.outputs.slip_strains`).
 """
 from __future__ import annotations
 
@@ -514,28 +518,22 @@ POSTURE_3 = {"mcp": 0.0, "pip": np.radians(45.0), "dip": np.radians(30.0)}
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "slip strains are not yet mesh-converged to 2 % for the central slip: posture 3 (MCP 0/PIP 45/"
-    "DIP 30 deg), EDC 11.8 N, mesh 1.5/1.0/0.75 mm gives CS 6.484e-3/7.405e-3/7.668e-3 (change "
-    "between the two finest 3.6 %, now monotonic) and TS 3.490e-3/3.623e-3/3.645e-3 (0.6 %), with "
-    "the mesh following the insertion zones. Remaining mesh-dependent definitions: the sagittal "
-    "band anchor is one element wide, contact penalty and spring stiffness are per node"))
 def test_slip_strains_converge_under_mesh_refinement():
     from fem.outputs import slip_strains
     from fem.solve import solve_posture
-    sizes = (1.5, 1.0, 0.75)   # mm; 1.5 is the shipped default (2.0 mm is further off: see the reason)
+    sizes = (1.5, 1.0, 0.75, 0.6)   # mm; 1.5 is the shipped default, 0.6 shows the trend
     results = {}
     for size in sizes:
         t0 = time.perf_counter()
         model = _build(size)
         sol = solve_posture(model, POSTURE_3, {"EDC": 11.8})
-        if not sol.converged:   # a real failure, not the expected one (xfail only takes AssertionError)
+        if not sol.converged:
             pytest.fail(f"{size} mm: {sol.message}")
         results[size] = slip_strains(model, sol)
         _report(f"slip strains {size} mm", nodes=len(model.mesh.points), **results[size],
                 runtime_s=time.perf_counter() - t0)
-    fine, finer = results[sizes[-2]], results[sizes[-1]]
-    change = {k: abs(finer[k] / fine[k] - 1) for k in ("CS", "TS")}
-    _report("slip strain change between the two finest", **change)
-    for k, v in change.items():
-        assert v < 0.02, (k, v, results)
+    for fine, finer in zip(sizes[1:-1], sizes[2:]):
+        change = {k: abs(results[finer][k] / results[fine][k] - 1) for k in ("CS", "TS")}
+        _report(f"slip strain change {fine} -> {finer} mm", **change)
+        for k, v in change.items():
+            assert v < 0.02, (k, fine, finer, v, results)

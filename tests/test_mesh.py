@@ -10,7 +10,7 @@ import pytest
 import skfem
 
 from fem.config import REGIONS, SPRING_GROUPS
-from meshes.apparatus import (BLEND, ApparatusMesh, bone_surface_radius, build_apparatus_mesh, landmarks,
+from meshes.apparatus import (BLEND, SAGITTAL_ANCHOR, ApparatusMesh, bone_surface_radius, build_apparatus_mesh, landmarks,
                               pattern_polygons, write_pattern_msh)
 
 COARSE = 0.003
@@ -148,7 +148,7 @@ def test_node_sets_are_nonempty_and_on_the_right_side(any_mesh, iso_config):
     assert np.all(np.abs(x[sets["joint_capsule"]] - lm["pip"]) <= 0.003 + 1e-9)
     for name, end in (("central_slip_insertion", "cs_end"), ("terminal_slip_insertion", "ts_end")):
         assert np.all((x[sets[name]] <= lm[end] + 1e-9) & (x[sets[name]] >= lm[end] - 0.002 - 1e-9)), name
-    assert np.all(np.abs(s[sets["sagittal_band_anchor"]]) >= g.hood_half_width - fem.mesh.size - 1e-9)
+    assert np.all(np.abs(s[sets["sagittal_band_anchor"]]) >= g.hood_half_width - SAGITTAL_ANCHOR - 1e-9)
     assert np.any(s[sets["sagittal_band_anchor"]] > 0) and np.any(s[sets["sagittal_band_anchor"]] < 0)
     for name, end in (("cs_proximal", "cs_start"), ("cs_distal", "cs_end"),
                       ("ts_proximal", "ts_start"), ("ts_distal", "ts_end")):
