@@ -112,8 +112,12 @@ class TendonConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class SolverConfig:
-    rotation_steps: int = setting(Number(integer=True, ge=1), 3, doc="initial steps of the posture ramp")
-    force_steps: int = setting(Number(integer=True, ge=1), 2, doc="initial steps of the tendon-force ramp")
+    rotation_steps: int = setting(Number(integer=True, ge=1), 1, doc="initial steps of the posture ramp "
+                                  "(one: the blended kinematic predictor of fem.solve starts Newton close "
+                                  "enough that a single step takes fewer iterations than three; a step "
+                                  "that fails is halved)")
+    force_steps: int = setting(Number(integer=True, ge=1), 1, doc="initial steps of the tendon-force ramp "
+                                "(one, halved on failure, as rotation_steps)")
     max_cuts: int = setting(Number(integer=True, ge=0), 8, doc="step halvings allowed before failing")
     max_iterations: int = setting(Number(integer=True, ge=1), 100, doc="Newton iterations per step (a step "
                                   "past a snap, e.g. the hood edges buckling around the metacarpal head "
