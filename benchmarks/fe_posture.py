@@ -5,6 +5,8 @@ For each posture of a ``fe_strain`` config (default: configs/validate_strain.yam
 apparatus is solved from rest (posture ramp, then tendon-force ramp). The ratio
 ``time per Newton iteration / time of one splu factorisation`` says how much of an
 iteration is spent outside the linear algebra (assembly, contact, springs, line search).
+``cpu_s`` is the process CPU time of the solve: on a shared machine it shows the cost
+without the time spent waiting for a core.
 
 Run from the repository root::
 
@@ -51,15 +53,16 @@ def main(argv=None) -> int:
           f"{time.perf_counter() - t:.3f} s")
     forces = dict(cfg.study.tendon_forces)
     chosen = [int(i) - 1 for i in args.postures.split(",") if i] or range(len(cfg.study.postures))
-    print(f"{'posture':<10} {'conv':>5} {'time_s':>8} {'newton':>7} {'s/iter':>8} {'splu_s':>8} {'ratio':>6}")
+    print(f"{'posture':<10} {'conv':>5} {'time_s':>8} {'cpu_s':>7} {'newton':>7} {'s/iter':>8} {'splu_s':>8} "
+          f"{'ratio':>6}")
     for i in chosen:
         named = cfg.study.postures[i]
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         sol = solve_posture(model, dict(named.posture), forces)
-        wall = time.perf_counter() - t
+        wall, cpu = time.perf_counter() - t, time.process_time() - cpu
         per_iter = wall / max(sol.newton_iterations, 1)
         fact = factorisation_time(model, sol.u_loaded, sol.posture, forces)
-        print(f"{named.name:<10} {str(sol.converged):>5} {wall:8.2f} {sol.newton_iterations:7d} "
+        print(f"{named.name:<10} {str(sol.converged):>5} {wall:8.2f} {cpu:7.2f} {sol.newton_iterations:7d} "
               f"{per_iter:8.4f} {fact:8.4f} {per_iter / fact:6.2f}")
     return 0
 

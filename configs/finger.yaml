@@ -217,10 +217,12 @@ fem:
     sagittal_band: {modulus_MPa: 54.68, poisson_ratio: 0.3, thickness_mm: 0.5}
     central_slip: {modulus_MPa: 100.76, poisson_ratio: 0.3, thickness_mm: 0.8}
     terminal_slip: {modulus_MPa: 89.67, poisson_ratio: 0.3, thickness_mm: 0.7}
-  # Tension-only springs (group totals). Stiffnesses assumed: adhesions and the joint
-  # capsule compliant compared with the bands (Garcia-Elias et al. 1991: ~275 N/mm for
-  # band segments, ~40 N/mm for intercrossing fibres), insertions stiff and bonded
-  # (anchor: node), adhesions and capsule pulling on lift-off or sliding (anchor: surface).
+  # Tension-only springs (group totals, shared by the group's nodes in proportion to their
+  # bone-side area, so the distribution does not change with the mesh). Stiffnesses assumed:
+  # adhesions and the joint capsule compliant compared with the bands (Garcia-Elias et al.
+  # 1991: ~275 N/mm for band segments, ~40 N/mm for intercrossing fibres), insertions stiff
+  # and bonded (anchor: node), adhesions and capsule pulling on lift-off or sliding (anchor:
+  # surface). The sagittal band anchor strip is 1.5 mm wide (meshes.apparatus.SAGITTAL_ANCHOR).
   springs:
     radial_adhesion: {stiffness_N_per_mm: 5.0}
     ulnar_adhesion: {stiffness_N_per_mm: 5.0}
@@ -228,9 +230,12 @@ fem:
     central_slip_insertion: {stiffness_N_per_mm: 500.0, anchor: node}
     terminal_slip_insertion: {stiffness_N_per_mm: 500.0, anchor: node}
     sagittal_band_anchor: {stiffness_N_per_mm: 20.0, anchor: node}
-  # Frictionless penalty contact on the bone capsules (per node). penalty: 150 N/mm (was the
-  # 50 N/mm code default), stiff enough that the max penetration stays under 0.05 mm with the
-  # regions' moduli at 150 % (0.084 mm at 50 N/mm, nominal moduli). smoothing: the stiffness
+  # Frictionless penalty contact on the bone capsules, per mm^2 of the sheet's bone side (each
+  # node gets it times its tributary area): the penetration and the smoothed contact surface
+  # then do not change with the mesh, where a penalty per node stiffened the contact as
+  # 1/size^2 (at 0.75 mm every node floated in the smoothing band). 130 N/mm per mm^2 is the
+  # former 150 N/mm per node at the default mesh's median node area (1.12 mm^2); max
+  # penetration at posture 3 0.010-0.017 mm over meshes 1.5-0.6 mm. smoothing: the stiffness
   # ramps in over +-0.05 mm of the surface (C2 law, fem.contact) instead of jumping, which stops
   # grazing nodes (EDC tendon on the metacarpal, slips on the phalanges) from chattering in Newton;
   # it moves the contact surface by at most 0.05 mm, under 1 % of the moment arms.

@@ -38,6 +38,7 @@ from .forms import _kernel, _per_element
 __all__ = ["assemble_ans", "ans_energy"]
 
 _VOIGT = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+_SETS = (0, 0, 0, 0, 1, 2)   # point set of each Voigt strain: quadrature points, xi = 1/2, eta = 1/2
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,7 @@ class _Shell:
     D: np.ndarray        # (nb, 3 * nqp * 3) the three dN side by side, for one matrix product
     M0: np.ndarray       # (3, nel, nqp, 3, 3) reference metrics G_a . G_b at the three point sets
     P: np.ndarray        # (3 * nqp * 9, nb * nb) dN_Aa dN_Bb per point set, point and (a, b)
+    Bsel: np.ndarray     # (nqp, 6 * nb, 9) Voigt strain derivatives by the bases g_c at point set s, (s, c)
     C: np.ndarray        # (2, nel, nqp, 6, 6) Voigt G^ab G^cd and G^ac G^bd + G^ad G^bc
     dx: np.ndarray       # (nel, nqp)
 
@@ -91,7 +93,7 @@ def _shell(basis, ans: bool) -> _Shell:
     nqp, nb = dN[0].shape[:2]
     P = np.concatenate([np.einsum("qAa,qBb->qabAB", d, d).reshape(nqp * 9, nb * nb) for d in dN])
     dx = basis.quadrature[1][None, :] * np.abs(np.linalg.det(G[0]))
-    out = _Shell(X=X, dN=dN, D=D, M0=M0, P=P, C=np.stack(_moduli(Ginv)), dx=dx)
+    out = _Shell(X=X, dN=dN, D=D, M0=M0, P=P, Bsel=_b_selector(dN), C=np.stack(_moduli(Ginv)), dx=dx)
     cache[ans] = out
     return out
 
@@ -129,16 +131,23 @@ def ans_energy(basis, u: np.ndarray, lam_e, mu_e, ans: bool = True) -> float:
     return float(0.5 * np.sum(sh.dx * np.sum(e * _stress(sh, e, lam, mu), axis=-1)))
 
 
+def _b_selector(dN: tuple) -> np.ndarray:
+    """(nqp, 6 nb, 9): dE_I / dx_Ai = sum_(s, c) sel[q, (I, A), (s, c)] g_s[i, c], from
+    d(g_a . g_b) / dx_Ai = dN_Aa g_bi + dN_Ab g_ai at the point set s of strain I."""
+    nqp, nb = dN[0].shape[:2]
+    sel = np.zeros((nqp, 6, nb, 3, 3))
+    for I, ((a, b), s) in enumerate(zip(_VOIGT, _SETS)):
+        sel[:, I, :, s, b] += dN[s][:, :, a]
+        if a != b:
+            sel[:, I, :, s, a] += dN[s][:, :, b]
+    return sel.reshape(nqp, 6 * nb, 9)
+
+
 def _b_matrix(sh: _Shell, g: np.ndarray) -> np.ndarray:
     """(nel, nqp, 6, nb * 3) derivatives of the Voigt strains by the nodal positions (node-major)."""
-    rows = []
-    for (a, b), s in zip(_VOIGT, (0, 0, 0, 0, 1, 2)):
-        d, gs = sh.dN[s], g[s]
-        row = d[None, :, :, a, None] * gs[:, :, None, :, b]
-        if a != b:
-            row = row + d[None, :, :, b, None] * gs[:, :, None, :, a]
-        rows.append(row.reshape(row.shape[0], row.shape[1], -1))
-    return np.stack(rows, axis=2)
+    nel, nqp = g.shape[1:3]
+    gv = g.transpose(1, 2, 0, 4, 3).reshape(nel, nqp, 9, 3)
+    return np.matmul(sh.Bsel[None], gv).reshape(nel, nqp, 6, -1)
 
 
 def _geometric(sh: _Shell, S: np.ndarray) -> np.ndarray:
