@@ -98,10 +98,20 @@ def _shell(basis, ans: bool) -> _Shell:
     return out
 
 
+def _blocked(a: np.ndarray, b: np.ndarray, rows: int = 64) -> np.ndarray:
+    """``a @ b`` in blocks of ``rows`` rows of ``a``.
+
+    Why: each block stays under OpenBLAS's threading threshold; threaded products of this
+    size cost 5-10 times more CPU on a loaded two-core machine (measured: 7.8 ms against
+    0.4 ms for the geometric stiffness of the default mesh).
+    """
+    return np.concatenate([a[i:i + rows] @ b for i in range(0, a.shape[0], rows)])
+
+
 def _bases(x: np.ndarray, D: np.ndarray) -> np.ndarray:
     """(3, nel, nqp, 3 i, 3 a) covariant bases dx/dxi_a of node positions ``x`` (nel, nb, 3)."""
     nel, nb = x.shape[:2]
-    g = (x.transpose(0, 2, 1).reshape(nel * 3, nb) @ D).reshape(nel, 3, 3, -1, 3)
+    g = _blocked(x.transpose(0, 2, 1).reshape(nel * 3, nb), D).reshape(nel, 3, 3, -1, 3)
     return g.transpose(2, 0, 3, 1, 4)
 
 
@@ -160,7 +170,7 @@ def _geometric(sh: _Shell, S: np.ndarray) -> np.ndarray:
         m[:, s_, :, a, b] = Sw[..., col]
         m[:, s_, :, b, a] = Sw[..., col]
     nb = sh.X.shape[1]
-    return (m.reshape(nel, -1) @ sh.P).reshape(nel, nb, nb)
+    return _blocked(m.reshape(nel, -1), sh.P).reshape(nel, nb, nb)
 
 
 def assemble_ans(basis, u: np.ndarray, lam_e, mu_e, ans: bool = True):
