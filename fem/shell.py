@@ -4,14 +4,16 @@ Why: one layer of trilinear hexahedra through the 0.5-0.8 mm thick apparatus,
 integrated at 2x2x2 points, *locks in bending*: bending the sheet along xi
 (the finger axis) makes the covariant shear strain E_{xi zeta} vary linearly
 in xi, a parasitic shear whose energy grows as (element length / thickness)^2.
-On the apparatus this made the bending strain across the thickness grow by
-half as the mesh went from 1.5 to 0.6 mm and kept the slip strains of Eq. 1
-from converging. The standard remedy for solid shells (assumed natural strain,
+On the apparatus the difference between the bone-side and the dorsal
+central-slip strain (posture 3) grew from 0.03 to 0.11 % strain as the mesh
+went from 1.5 to 0.6 mm, and the slip strains of Eq. 1 did not converge. The standard remedy for solid shells (assumed natural strain,
 Bathe and Dvorkin 1986; for solid shells Hauptmann and Schweizerhof 1998,
 Betsch and Stein 1995) samples the transverse shear strains where the
 parasitic part vanishes: E_{xi zeta} on the line xi = 1/2 and E_{eta zeta}
-on eta = 1/2 of the reference cube (zeta is the thickness direction of
-:mod:`meshes.apparatus`), at each quadrature point's other coordinates.
+on eta = 1/2 of the reference cube, at each quadrature point's other
+coordinates. The kernel takes the reference axis zeta (the third) as the
+thickness direction, as :mod:`meshes.apparatus` orders its hexahedra; a mesh
+in another node order must be permuted to match (see tests/test_fem_shell.py).
 
 Formulation: with covariant bases G_a = dX/dxi_a and g_a = dx/dxi_a, the
 covariant Green-Lagrange strains are E_ab = (g_a . g_b - G_a . G_b) / 2;
@@ -74,6 +76,7 @@ def _moduli(Ginv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _shell(basis, ans: bool) -> _Shell:
+    """The constants of ``basis`` (computed once, cached weakly with the basis)."""
     cache = _SHELLS.setdefault(basis, {})
     if ans in cache:
         return cache[ans]
