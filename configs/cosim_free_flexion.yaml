@@ -10,7 +10,7 @@ study:
   type: cosim_forward
   name: fdp_flexion
   initial_posture_deg: {mcp: 0, pip: 10, dip: 10}
-  duration_s: 0.05
+  duration_s: 0.02
   # 2 ms windows: the apparatus's passive stiffness (about 1.1 mN m/deg at the DIP) on the
   # light distal phalanx has a period near 16 ms, and a 10 ms window makes the fixed-point
   # map of a window far from contractive
