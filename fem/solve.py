@@ -256,15 +256,21 @@ def _energy_residual_tangent(model: FEModel, u: np.ndarray, posture: dict, load:
 
 
 def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
-                  u0: np.ndarray | None = None) -> FESolution:
+                  u0: np.ndarray | None = None, unloaded: FESolution | None = None) -> FESolution:
     """Equilibrium of the apparatus at joint angles ``posture`` [rad] under ``tendon_forces`` [N].
 
     Starts from rest (or from ``u0``, a solution at rest posture), ramps the joint
-    angles, then the tendon forces.
+    angles, then the tendon forces. ``unloaded``: an earlier solution at the same
+    posture whose posture ramp converged; its unloaded state is reused and only the
+    force ramp runs (the path from rest is the same, so is the result).
     """
+    if unloaded is not None:
+        if unloaded.posture != dict(posture) or unloaded.u_unloaded is None:
+            raise ValueError("the reused unloaded state is of another posture")
+        return _force_ramp(model, dict(posture), tendon_forces, np.array(unloaded.u_unloaded, float),
+                           OrderedSolver(), reused=True)
     u = np.zeros(model.ndofs) if u0 is None else np.array(u0, float)
     zero = np.zeros(model.ndofs)
-    full_load = tendon_load_vector(model, tendon_forces)
     solver = OrderedSolver()  # one fill-reducing ordering for every Newton step of this solve
     out = FESolution(posture=dict(posture), tendon_forces=dict(tendon_forces), u_unloaded=u,
                      u_loaded=u, converged=False, message="")
@@ -276,12 +282,24 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     if not ok:
         out.message = msg
         return out
+    return _force_ramp(model, posture, tendon_forces, u, solver, out=out)
+
+
+def _force_ramp(model: FEModel, posture: dict, tendon_forces: dict, u: np.ndarray, solver,
+                out: FESolution | None = None, reused: bool = False) -> FESolution:
+    """The tendon-force ramp from the unloaded state ``u`` at ``posture``."""
+    if out is None:
+        out = FESolution(posture=dict(posture), tendon_forces=dict(tendon_forces), u_unloaded=u,
+                         u_loaded=u, converged=False, message="")
+    full_load = tendon_load_vector(model, tendon_forces)
+    deg = ", ".join(f"{j} {np.degrees(a):.1f}" for j, a in posture.items()) + " deg"
     forces = ", ".join(f"{k} {v:.3g} N" for k, v in tendon_forces.items())
+    ok, msg = True, ""
     if np.any(full_load):
         u, ok, msg = _ramp(model, u, lambda f: (posture, f * full_load), "force",
                            model.config.solver.force_steps, out,
-                           lambda f: f"posture {deg(1.0)}, {100 * f:.0f} % of {forces}", solver)
+                           lambda f: f"posture {deg}, {100 * f:.0f} % of {forces}", solver)
     out.u_loaded = u
     out.converged = ok
-    out.message = msg or "converged"
+    out.message = (msg or "converged") + (" (posture ramp reused)" if reused else "")
     return out

@@ -180,3 +180,19 @@ def test_readme_custom_coupling_example_runs(tmp_path, monkeypatch, capsys):
     assert s["final_posture_deg"]["pip"] < 45.0          # the EDC extends the finger
     assert (tmp_path / "iterations.csv").exists() and (tmp_path / "convergence.csv").exists()
     assert "iterations" in capsys.readouterr().out
+
+
+def test_fe_apparatus_reuses_the_posture_ramp_with_the_same_result():
+    from fem.model import build_fe_model
+    from cosim.coupling.apparatus import FeApparatus
+    cfg = cosim.load_config(os.path.join(CONFIGS, "validate_fingertip.yaml"), ["fem.mesh.size_mm=3"])
+    model = build_fe_model(cfg.anatomy, cfg.fem)
+    posture = dict(cfg.study.posture)
+    reusing = FeApparatus(model)
+    reusing.joint_moments(posture, {"EDC": 3.0})
+    second = reusing.joint_moments(posture, {"FPI": 3.0})
+    fresh = FeApparatus(model).joint_moments(posture, {"FPI": 3.0})
+    first_its, second_its = (r["newton_iterations"] for r in reusing.stats.records)
+    assert second_its < first_its
+    for j in JOINTS:
+        assert second[j] == pytest.approx(fresh[j], rel=1e-6, abs=1e-9)

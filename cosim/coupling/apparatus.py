@@ -56,7 +56,9 @@ class FeApparatus:
 
     Each evaluation solves the posture ramp and then the force ramp
     (:func:`fem.solve.solve_posture`); the moments of the unloaded state at the
-    end of the posture ramp are the passive run that is subtracted. A solve that
+    end of the posture ramp are the passive run that is subtracted. Consecutive
+    evaluations at the same posture (the cases of a held-finger study) reuse the
+    posture ramp. A solve that
     does not converge raises :class:`cosim.errors.ConvergenceError` with the
     solver's message (step, posture, residual). With ``subtract_passive=False``
     the moments include the passive ones (the apparatus resisting a movement).
@@ -68,6 +70,7 @@ class FeApparatus:
         self.stats = ApparatusStats()
         self.keep_solutions = keep_solutions
         self.solutions: list = []
+        self._unloaded = None   # last solution: its posture ramp is reused at the same posture
 
     def joint_moments(self, posture: Mapping[str, float],
                       tendon_forces: Mapping[str, float]) -> dict[str, float]:
@@ -78,7 +81,11 @@ class FeApparatus:
         if not forces and self.subtract_passive:
             return {j: 0.0 for j in joints}
         start = time.perf_counter()
-        sol = solve_posture(self.model, {j: float(posture.get(j, 0.0)) for j in joints}, forces)
+        at = {j: float(posture.get(j, 0.0)) for j in joints}
+        reuse = self._unloaded if self._unloaded is not None and self._unloaded.posture == at else None
+        sol = solve_posture(self.model, at, forces, unloaded=reuse)
+        if sol.converged and reuse is None:
+            self._unloaded = sol
         elapsed = time.perf_counter() - start
         self.stats.solves += 1
         self.stats.newton_iterations += sol.newton_iterations
