@@ -196,3 +196,38 @@ def test_fe_apparatus_reuses_the_posture_ramp_with_the_same_result():
     assert second_its < first_its
     for j in JOINTS:
         assert second[j] == pytest.approx(fresh[j], rel=1e-6, abs=1e-9)
+
+
+def test_surrogate_answers_near_samples_solves_far_ones_and_is_exact_on_a_plane():
+    from types import SimpleNamespace
+    from cosim.coupling.surrogate import SurrogateApparatus
+
+    class Plane:
+        calls = 0
+
+        def joint_moments(self, posture, forces):
+            Plane.calls += 1
+            return {"mcp": -0.008 * forces["EDC"] + 0.01 * posture["pip"], "pip": -0.003 * forces["EDC"],
+                    "dip": 0.002 * posture["mcp"]}
+
+    cfg = SimpleNamespace(angle_scale=np.radians(5), force_scale=0.5, trust_radius=1.0, verify_radius=0.3,
+                          tolerance=1e-4)
+    s = SurrogateApparatus(Plane(), JOINTS, ("EDC",), cfg)
+    rng = np.random.default_rng(1)
+    for _ in range(12):   # spread samples: each is farther than the trust radius from the others
+        s.joint_moments(dict(zip(JOINTS, rng.uniform(0, 1.5, 3))), {"EDC": rng.uniform(0, 6)})
+    assert s.stats.true_solves == Plane.calls
+    near = {"mcp": 0.5, "pip": 0.7, "dip": 0.4}
+    for k in range(20):
+        p = {j: a + 0.01 * np.sin(k + i) for i, (j, a) in enumerate(near.items())}
+        s.joint_moments(p, {"EDC": 3.0 + 0.05 * k})
+    assert s.stats.report()["fe_solves_saved"] >= 19
+    got = s.joint_moments(near, {"EDC": 3.0})
+    want = Plane().joint_moments(near, {"EDC": 3.0})
+    for j in JOINTS:   # a local plane through samples of a plane, ridge-shrunk slopes: close
+        assert got[j] == pytest.approx(want[j], abs=2e-4)
+    assert s.verify(near, {"EDC": 3.0})   # within tolerance, and the check solves once
+    before = s.stats.true_solves
+    far = s.joint_moments({"mcp": 3.0, "pip": 3.0, "dip": 3.0}, {"EDC": 20.0})   # outside every sample's trust
+    assert s.stats.true_solves == before + 1
+    assert far == Plane().joint_moments({"mcp": 3.0, "pip": 3.0, "dip": 3.0}, {"EDC": 20.0})

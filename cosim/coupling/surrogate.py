@@ -43,6 +43,10 @@ class SurrogateStats:
 class SurrogateApparatus:
     """Wraps an :class:`~cosim.coupling.apparatus.Apparatus`; the same protocol."""
 
+    #: slope shrinkage of the local fit, in scaled units (a sample one scaled unit away
+    #: with weight 1 determines a slope as strongly as this penalty resists it, times 100)
+    RIDGE = 1e-2
+
     def __init__(self, apparatus: Apparatus, joints: tuple[str, ...], tendons: tuple[str, ...], cfg):
         self.apparatus, self.joints, self.tendons, self.cfg = apparatus, tuple(joints), tuple(tendons), cfg
         self.inputs: list[np.ndarray] = []
@@ -65,15 +69,23 @@ class SurrogateApparatus:
         return float(np.min(np.linalg.norm(np.array(self.inputs) - z, axis=1))) if self.inputs else np.inf
 
     def _predict(self, z: np.ndarray) -> np.ndarray:
+        """Weighted least-squares plane through the nearest samples, slopes shrunk (ridge).
+
+        Weights fall off with the scaled distance beyond a tenth of the trust radius and
+        are normalised; the ridge keeps slopes that the samples do not determine (few
+        samples, or samples that differ in only some inputs) near zero instead of wild,
+        so a prediction never leaves the range the samples span by much.
+        """
         Z, Y = np.array(self.inputs), np.array(self.outputs)
         d = np.linalg.norm(Z - z, axis=1)
         k = min(len(Z), 2 * (Z.shape[1] + 1))
         near = np.argsort(d)[:k]
-        w = 1.0 / (d[near] ** 2 + 1e-6)
+        h = 0.1 * self.cfg.trust_radius
+        w = 1.0 / (d[near] ** 2 + h ** 2)
+        w /= w.max()
         A = np.hstack([np.ones((k, 1)), Z[near] - z])
         sw = np.sqrt(w)[:, None]
-        # ridge on the slopes only: well posed with few samples, exact at a sample
-        reg = np.diag([0.0] + [1e-6] * Z.shape[1])
+        reg = np.diag([0.0] + [self.RIDGE] * Z.shape[1])
         coef = np.linalg.solve((A * sw).T @ (A * sw) + reg, (A * sw).T @ (Y[near] * sw))
         return coef[0]
 
