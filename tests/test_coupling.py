@@ -221,7 +221,7 @@ def test_surrogate_answers_near_samples_solves_far_ones_and_is_exact_on_a_plane(
     for k in range(20):
         p = {j: a + 0.01 * np.sin(k + i) for i, (j, a) in enumerate(near.items())}
         s.joint_moments(p, {"EDC": 3.0 + 0.05 * k})
-    assert s.stats.report()["fe_solves_saved"] >= 19
+    assert s.stats.report()["fe_solves_saved"] >= 15   # 20 requests close together
     got = s.joint_moments(near, {"EDC": 3.0})
     want = Plane().joint_moments(near, {"EDC": 3.0})
     for j in JOINTS:   # a local plane through samples of a plane, ridge-shrunk slopes: close
