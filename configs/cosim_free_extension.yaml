@@ -18,7 +18,7 @@ study:
     EDC: {excitation_table: [[0.0, 0.0], [0.02, 0.2]]}
   coupling:
     scheme: implicit
-    acceleration: {type: iqn-ils, relaxation: 0.5}
+    acceleration: {type: iqn-ils, relaxation: 0.5, reuse_windows: 0, filter_limit: 1.0e-2}
     convergence:
       joint_moments: {absolute_Nm: 1.0e-5, relative: 1.0e-3}
       tendon_forces: {absolute_N: 1.0e-3, relative: 1.0e-3}

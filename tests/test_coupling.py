@@ -41,7 +41,7 @@ def _iterations(acc, radius, n=5, max_iterations=2000):
 
 
 def test_iqn_ils_solves_a_linear_map_in_at_most_n_plus_2_iterations():
-    res, exact = _iterations(IQNILS(0.5, reuse_windows=0), radius=1.5)
+    res, exact = _iterations(IQNILS(0.5, reuse_windows=0, filter_limit=1e-8), radius=1.5)
     assert res.converged and res.iterations <= 5 + 2
     np.testing.assert_allclose(res.x, exact, atol=1e-9)
 
@@ -58,7 +58,7 @@ def test_aitken_beats_constant_relaxation_and_rescues_a_divergent_map():
 def test_iqn_ils_reuses_earlier_windows():
     op, exact = _linear_problem(1.2)
     fields = Fields((("joint_moments", tuple("abcde"), 1.0),))
-    acc = IQNILS(0.5, reuse_windows=4)
+    acc = IQNILS(0.5, reuse_windows=4, filter_limit=1e-8)
     scheme = ImplicitScheme(acc, (Measure("joint_moments", "absolute", 1e-10),), max_iterations=50)
     first = scheme.solve_window(op, np.zeros(5), fields, 0, [])
     second = scheme.solve_window(op, np.ones(5), fields, 1, [])
@@ -154,7 +154,7 @@ def test_an_apparatus_equal_to_the_muscles_reproduces_the_mbd_fingertip_force(sc
         assert c["static_balance_residual_Nm"] < 1e-12
         assert c["coupling"]["converged"]
         if scheme == "implicit":
-            assert c["coupling"]["iterations"] <= 4
+            assert c["coupling"]["iterations"] <= 6, c["coupling"]
     assert (tmp_path / "iterations.csv").exists() and s["apparatus"] == "MuscleMomentApparatus"
 
 

@@ -66,8 +66,8 @@ class Aitken:
 @dataclass
 class IQNILS:
     initial_relaxation: float = 0.5
-    reuse_windows: int = 8
-    filter_limit: float = 1e-8
+    reuse_windows: int = 0
+    filter_limit: float = 1e-2
     _v: list = field(default_factory=list, init=False, repr=False)   # this window's columns
     _w: list = field(default_factory=list, init=False, repr=False)
     _old: list = field(default_factory=list, init=False, repr=False)  # [(V, W)] of past windows
