@@ -16,13 +16,17 @@ DIRECTION_SIGNS = {  # seed 001, section 3.2: in the distal phalanx frame
 }
 
 
-@pytest.fixture(scope="module")
-def iso_summary(tmp_path_factory):
-    out = tmp_path_factory.mktemp("iso")
-    cfg = cosim.load_config(os.path.join(CONFIGS, "mbd_isometric.yaml"))
-    cosim.run(cfg, str(out))
+def _run_shipped(tmp_path_factory, config: str):
+    """Run a shipped config into a fresh folder: (folder, summary)."""
+    out = tmp_path_factory.mktemp(config.split(".")[0])
+    cosim.run(cosim.load_config(os.path.join(CONFIGS, config)), str(out))
     with open(out / "summary.json") as fh:
         return out, json.load(fh)
+
+
+@pytest.fixture(scope="module")
+def iso_summary(tmp_path_factory):
+    return _run_shipped(tmp_path_factory, "mbd_isometric.yaml")
 
 
 def test_isometric_summary_has_the_public_keys(iso_summary):
@@ -109,11 +113,7 @@ def test_fe_study_without_fem_section_is_a_config_error(tmp_path):
 
 @pytest.fixture(scope="module")
 def fingertip_summary(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fingertip")
-    cfg = cosim.load_config(os.path.join(CONFIGS, "validate_fingertip.yaml"))
-    cosim.run(cfg, str(out))
-    with open(out / "summary.json") as fh:
-        return out, json.load(fh)
+    return _run_shipped(tmp_path_factory, "validate_fingertip.yaml")
 
 
 def test_fingertip_validation_summary_has_the_public_keys(fingertip_summary):

@@ -58,10 +58,10 @@ class FeApparatus:
     (:func:`fem.solve.solve_posture`); the moments of the unloaded state at the
     end of the posture ramp are the passive run that is subtracted. Consecutive
     evaluations at the same posture (the cases of a held-finger study) reuse the
-    posture ramp. A solve that
-    does not converge raises :class:`cosim.errors.ConvergenceError` with the
-    solver's message (step, posture, residual). With ``subtract_passive=False``
-    the moments include the passive ones (the apparatus resisting a movement).
+    posture ramp and its passive moments. A solve that does not converge raises
+    :class:`cosim.errors.ConvergenceError` with the solver's message (step,
+    posture, residual). With ``subtract_passive=False`` the moments include the
+    passive ones (the apparatus resisting a movement).
     """
 
     def __init__(self, model, keep_solutions: bool = False, subtract_passive: bool = True):
@@ -70,7 +70,7 @@ class FeApparatus:
         self.stats = ApparatusStats()
         self.keep_solutions = keep_solutions
         self.solutions: list = []
-        self._unloaded = None   # last solution: its posture ramp is reused at the same posture
+        self._unloaded = None   # (solution, its passive moments) of the last posture solved
 
     def joint_moments(self, posture: Mapping[str, float],
                       tendon_forces: Mapping[str, float]) -> dict[str, float]:
@@ -82,23 +82,23 @@ class FeApparatus:
             return {j: 0.0 for j in joints}
         start = time.perf_counter()
         at = {j: float(posture.get(j, 0.0)) for j in joints}
-        reuse = self._unloaded if self._unloaded is not None and self._unloaded.posture == at else None
-        sol = solve_posture(self.model, at, forces, unloaded=reuse)
-        if sol.converged and reuse is None:
-            self._unloaded = sol
+        reuse = self._unloaded if self._unloaded is not None and self._unloaded[0].posture == at else None
+        sol = solve_posture(self.model, at, forces, unloaded=reuse[0] if reuse else None)
         elapsed = time.perf_counter() - start
         self.stats.solves += 1
         self.stats.newton_iterations += sol.newton_iterations
         self.stats.wall_time_s += elapsed
-        self.stats.records.append({"posture_deg": {j: float(np.degrees(posture.get(j, 0.0))) for j in joints},
+        self.stats.records.append({"posture_deg": {j: float(np.degrees(a)) for j, a in at.items()},
                                    "tendon_forces_N": forces, "converged": sol.converged,
                                    "newton_iterations": sol.newton_iterations, "wall_time_s": elapsed})
         if not sol.converged:
             raise ConvergenceError(f"FE apparatus: {sol.message}")
+        if reuse is None:
+            passive = state_report(self.model, sol.u_unloaded, at, {})["joint_moments_Nm"]
+            self._unloaded = reuse = (sol, passive)
         if self.keep_solutions:
             self.solutions.append(sol)
-        loaded = state_report(self.model, sol.u_loaded, sol.posture, sol.tendon_forces)["joint_moments_Nm"]
+        loaded = state_report(self.model, sol.u_loaded, at, sol.tendon_forces)["joint_moments_Nm"]
         if not self.subtract_passive:
             return dict(loaded)
-        unloaded = state_report(self.model, sol.u_unloaded, sol.posture, {})["joint_moments_Nm"]
-        return {j: loaded[j] - unloaded[j] for j in joints}
+        return {j: loaded[j] - reuse[1][j] for j in joints}

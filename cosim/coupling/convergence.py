@@ -41,8 +41,8 @@ class Measure:
 def measures_from_config(cfg) -> tuple[Measure, ...]:
     """Measures of a validated ``coupling.convergence`` section (limits in SI)."""
     out = []
-    for fld, unit_key in (("joint_moments", "joint_moments"), ("tendon_forces", "tendon_forces")):
-        section = getattr(cfg, unit_key)
+    for fld in ("joint_moments", "tendon_forces"):
+        section = getattr(cfg, fld)
         if section.absolute is not None:
             out.append(Measure(fld, "absolute", section.absolute))
         if section.relative is not None:

@@ -19,10 +19,11 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from mbd.drives import resolve_drives
 from mbd.forward import simulate_forward
-from mbd.model import FingerData, FingerModel
+from mbd.isometric import muscle_dynamics
+from mbd.model import FingerData, FingerModel, mt_lengths
 from mbd.muscle import equilibrium_fiber_length
-from mbd.model import mt_lengths
 from ..errors import ConvergenceError
 from .apparatus import Apparatus, tendon_forces_of
 from .fields import Fields
@@ -97,7 +98,7 @@ def cosimulate_forward(model: FingerModel, data: FingerData, apparatus: Apparatu
     tau_start = np.array([apparatus.joint_moments(posture_of(q), dict(zip(labels, tendon_vector(f0))))[j]
                           for j in joints])
     x_prev = fields.pack({"joint_moments": tau_start, "tendon_forces": tendon_vector(f0)})
-    serial = scheme.name == "sequential"
+    serial = scheme.serial
     ts, qs, vs, fs, taus = [np.array([0.0])], [q[None]], [v[None]], [f0[None]], [tau_start[None]]
     result = ForwardCosimResult(joints=joints, muscles=names, t=None, q=None, v=None, force=None, moments=None)
     for k in range(n_windows):
@@ -110,7 +111,7 @@ def cosimulate_forward(model: FingerModel, data: FingerData, apparatus: Apparatu
             tau1 = tau0 if serial else parts["joint_moments"]
             run = simulate_forward(model, data, qs0, drives, duration=dt, v0=vs0, initial_activation=as0,
                                    initial_fiber_length=lms0, t0=t0, replace_muscles=tuple(represented),
-                                   external_torque=lambda t, qq, vv: tau0 + (t - t0) / dt * (tau1 - tau0))
+                                   external_torque=lambda t, qq, vv: _ramp(tau0, tau1, (t - t0) / dt))
             if not run.success:
                 raise ConvergenceError(f"window {k}: forward dynamics failed: {run.message}")
             f_end = tendon_vector(run.force[-1])
@@ -138,13 +139,11 @@ def cosimulate_forward(model: FingerModel, data: FingerData, apparatus: Apparatu
                                                                   zip(joints, run.q[-1])},
             joint_moments_Nm=dict(zip(joints, map(float, tau_end))),
             tendon_forces_N=dict(zip(labels, map(float, accepted["tendon_forces"])))))
-        tau1 = tau_start if serial else tau_end
-        frac = (run.t[1:] - t0) / dt
         ts.append(run.t[1:])
         qs.append(run.q[1:])
         vs.append(run.v[1:])
         fs.append(run.force[1:])
-        taus.append(tau_start + frac[:, None] * (tau1 - tau_start))
+        taus.append(_ramp(tau_start, tau_start if serial else tau_end, ((run.t[1:] - t0) / dt)[:, None]))
         q, v, a, lm = run.q[-1], run.v[-1], run.activation[-1], run.fiber_length[-1]
         tau_start, x_prev = tau_end, res.x
         if progress:
@@ -158,11 +157,14 @@ def cosimulate_forward(model: FingerModel, data: FingerData, apparatus: Apparatu
     return result
 
 
+def _ramp(tau0: np.ndarray, tau1: np.ndarray, fraction):
+    """Joint moments applied inside a window: linear from its start to its end value."""
+    return tau0 + fraction * (tau1 - tau0)
+
+
 def _muscle_forces(model: FingerModel, data: FingerData, q: np.ndarray, a: np.ndarray, lm: np.ndarray,
                    drives: Mapping) -> np.ndarray:
     """Tendon forces of all muscles at rest in state (q, a, l_M) at t = 0."""
-    from mbd.drives import resolve_drives
-    from mbd.isometric import muscle_dynamics
     lmt = mt_lengths(model, data, q)
     d = resolve_drives(model.muscles, drives, lmt, undriven_act=True)
     return muscle_dynamics(model.muscles, d, 0.0, a, lm, lmt, np.zeros_like(lmt))[2]

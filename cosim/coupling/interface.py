@@ -39,8 +39,7 @@ def check_frames(fe_model, mbd_model, mbd_data, postures: Iterable[Mapping[str, 
     worst_centre, worst_angle, n = 0.0, 0.0, 0
     for posture in postures:
         q = np.array([posture.get(j, 0.0) for j in mbd_model.joint_names])
-        pin.computeJointJacobians(pm, pd, q)
-        pin.updateFramePlacements(pm, pd)
+        pin.computeJointJacobians(pm, pd, q)   # also places the joints (pd.oMi)
         fe_axes = joint_axes(fe_model.anatomy, dict(posture))
         for k, name in enumerate(mbd_model.joint_names):
             jid = pm.getJointId(name)

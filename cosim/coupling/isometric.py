@@ -76,11 +76,9 @@ def cosimulate_isometric(model: FingerModel, data: FingerData, apparatus: Appara
     labels = tuple(sorted(set(represented.values())))
     fields = Fields((("joint_moments", joints, moment_scale), ("tendon_forces", labels, force_scale)))
     f_mbd = np.array([tendons.get(t, 0.0) for t in labels])
-    serial = scheme.name == "sequential"
-
     def operator(x: np.ndarray):
         # held posture: the muscles' forces do not depend on the applied moments
-        sent = f_mbd if serial else fields.unpack(x)["tendon_forces"]
+        sent = f_mbd if scheme.serial else fields.unpack(x)["tendon_forces"]
         moments = apparatus.joint_moments(dict(posture), dict(zip(labels, sent)))
         return fields.pack({"joint_moments": [moments[j] for j in joints], "tendon_forces": f_mbd}), None
 

@@ -7,7 +7,11 @@ once and moves on (explicit, the reference study's one-way workflow);
 :class:`ImplicitScheme` iterates with an acceleration until every convergence
 measure holds, and flags a window that reaches ``max_iterations`` without.
 Both return a :class:`WindowResult` and append one row per iteration to the
-log (window, iteration, each measure's value), written as iterations.csv.
+log (window, iteration, each measure's value), written as iterations.csv
+(:func:`log_table`). A scheme's ``serial`` says how the window operator feeds
+the participants: serial (the apparatus gets the tendon forces the MBD model
+has just produced, as in a staggered scheme) or parallel (both get the
+current iterate, so that the acceleration acts on both fields).
 """
 from __future__ import annotations
 
@@ -19,7 +23,7 @@ import numpy as np
 from .convergence import Measure
 from .fields import Fields
 
-__all__ = ["WindowResult", "SequentialScheme", "ImplicitScheme", "make_scheme"]
+__all__ = ["WindowResult", "SequentialScheme", "ImplicitScheme", "make_scheme", "log_table"]
 
 
 @dataclass
@@ -36,6 +40,7 @@ class SequentialScheme:
     """One evaluation per window, no convergence check (explicit coupling)."""
 
     name: str = "sequential"
+    serial: bool = True
 
     def solve_window(self, operator: Callable[[np.ndarray], tuple[np.ndarray, object]], x0: np.ndarray,
                      fields: Fields, window: int, log: list) -> WindowResult:
@@ -53,6 +58,7 @@ class ImplicitScheme:
     min_iterations: int = 1
     max_iterations: int = 30
     name: str = "implicit"
+    serial: bool = False
 
     def solve_window(self, operator: Callable[[np.ndarray], tuple[np.ndarray, object]], x0: np.ndarray,
                      fields: Fields, window: int, log: list) -> WindowResult:
@@ -79,6 +85,13 @@ class ImplicitScheme:
         acc.end_window()
         return WindowResult(x=x_tilde, iterations=self.max_iterations, converged=False, residuals=values,
                             evaluation=state)
+
+
+def log_table(log: list[dict], leading: tuple[str, ...] = ("window", "iteration")) -> tuple[list, list]:
+    """(header, rows) of an iteration log: the leading keys, every measure, ``accepted``."""
+    measures = sorted({k for row in log for k in row} - {*leading, "accepted"})
+    header = [*leading, *measures, "accepted"]
+    return header, [[row.get(k, "") for k in header] for row in log]
 
 
 def make_scheme(cfg) -> SequentialScheme | ImplicitScheme:

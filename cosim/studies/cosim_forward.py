@@ -16,7 +16,7 @@ from mbd.model import build_finger, new_data, q_from_posture
 from ..coupling.apparatus import FeApparatus
 from ..coupling.forward import cosimulate_forward
 from ..coupling.interface import check_frames
-from ..coupling.schemes import make_scheme
+from ..coupling.schemes import log_table, make_scheme
 from ..coupling.surrogate import SurrogateApparatus
 from ..errors import ConvergenceError
 from ..results import write_csv
@@ -53,7 +53,7 @@ def run(cfg, out_dir: str, progress=None, apparatus=None) -> dict:
     iterations = [w.iterations for w in res.windows]
     summary = {
         "study": "cosim_forward", "name": study.name, "scheme": scheme.name,
-        "acceleration": study.coupling.acceleration.type if scheme.name == "implicit" else None,
+        "acceleration": None if scheme.serial else study.coupling.acceleration.type,
         "passive_apparatus": study.passive_apparatus, "converged": res.converged, "all_converged": res.converged,
         "windows": len(res.windows), "window_s": study.window,
         "nonconverged_windows": [w.index for w in res.windows if not w.converged],
@@ -90,10 +90,7 @@ def _write(out_dir: str, model, res) -> None:
     rows = (np.concatenate([[t], np.degrees(res.q[k]), np.degrees(res.v[k]), res.force[k], res.moments[k]])
             for k, t in enumerate(res.t))
     write_csv(os.path.join(out_dir, "trajectory.csv"), header, rows)
-    keys = sorted({k for row in res.log for k in row} - {"window", "iteration", "accepted"})
-    write_csv(os.path.join(out_dir, "iterations.csv"), ["window", "iteration", *keys, "accepted"],
-              ([row["window"], row["iteration"], *[row.get(k, "") for k in keys], row["accepted"]]
-               for row in res.log))
+    write_csv(os.path.join(out_dir, "iterations.csv"), *log_table(res.log))
     header = ["window", "t_start_s", "t_end_s", "iterations", "converged", "repeats",
               *[f"{j}_deg" for j in joints], *[f"M_{j}_Nm" for j in joints]]
     write_csv(os.path.join(out_dir, "convergence.csv"), header,

@@ -17,7 +17,7 @@ from mbd.model import build_finger, new_data
 from ..coupling.apparatus import FeApparatus
 from ..coupling.interface import check_frames
 from ..coupling.isometric import FingertipCase, cosimulate_isometric
-from ..coupling.schemes import make_scheme
+from ..coupling.schemes import log_table, make_scheme
 from ..datasets import load_published
 from ..errors import ConvergenceError
 from ..results import write_csv, write_json
@@ -150,10 +150,7 @@ def _write_tables(out_dir: str, records: list[dict], log_rows: list[dict]) -> No
                      r.get("reference", {}).get("cosimulation_percent_error", ""),
                      m.get("mcp", ""), m.get("pip", ""), m.get("dip", "")])
     write_csv(os.path.join(out_dir, "fingertip_forces.csv"), header, rows)
-    keys = sorted({k for row in log_rows for k in row} - {"case", "window", "iteration", "accepted"})
-    write_csv(os.path.join(out_dir, "iterations.csv"), ["case", "window", "iteration", *keys, "accepted"],
-              ([row["case"], row["window"], row["iteration"], *[row.get(k, "") for k in keys], row["accepted"]]
-               for row in log_rows))
+    write_csv(os.path.join(out_dir, "iterations.csv"), *log_table(log_rows, ("case", "window", "iteration")))
 
 
 def _plots(out_dir: str, records: list[dict]) -> None:
