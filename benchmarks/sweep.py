@@ -2,8 +2,9 @@
 
 A small modulus sweep over ``configs/validate_strain.yaml`` (the lateral bands'
 modulus at 50, 75, 100, 125, 150 % of nominal; postures 1, 5 and 8) runs cold
-with 1 and with 2 workers, then warm-started (each level starts from the
-previous level's solution, see cosim.sweep.worker.WarmStart) with 1 worker.
+with 1 and with 2 workers, then warm-started with 1 worker (the nominal level
+solved first, then each level from the nearest finished level's solution, see
+cosim.sweep.warm.WarmStart and cosim.sweep.cases.plan).
 The Newton iterations are summed over the FE solves; the results of every run
 are compared with the cold 1-worker run. A multibody sweep over
 ``configs/mbd_isometric.yaml`` gives the rate for fast cases.
@@ -92,6 +93,12 @@ def main() -> None:
         print(f"warm starts: Newton iterations {cold['newton_iterations']} -> {warm['newton_iterations']} "
               f"({100 * saving:+.1f} % saved), wall {cold['wall_time_s']:.1f} -> {warm['wall_time_s']:.1f} s; "
               f"largest slip-strain difference from cold: {diff:.2e} % strain")
+        for name in sorted({n for _, n in a}):
+            d = max((abs(a[k][q] - b[k][q]) for k in a if k[1] == name and a[k] and b.get(k) for q in a[k]),
+                    default=float("nan"))
+            print(f"  {name}: largest slip-strain difference warm vs cold {d:.2e} % strain")
+        print("  (at MCP 30/60 deg a cold solve of a variant may reach another equilibrium of the hood than the "
+              "nominal one; the warm chain continues the nominal equilibrium)")
         print(f"failed: cold {cold['n_failed']}, warm {warm['n_failed']}; "
               f"finite: {all(np.isfinite(v) for r in b.values() if r for v in r.values())}")
 

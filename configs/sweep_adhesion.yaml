@@ -21,6 +21,7 @@ configurations:
     fem.springs.ulnar_adhesion.enabled: false
     fem.springs.joint_capsule.enabled: false
 split: true
+warm_start: true   # the four muscles of a configuration share one posture ramp (cosim.sweep.cases.plan)
 report:
   magnitude: cosimulated.magnitude_N
   direction: cosimulated.direction_deg

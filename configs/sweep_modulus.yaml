@@ -20,9 +20,11 @@ axes:
   - {path: fem.regions.central_slip.modulus_MPa, relative: true, range: {start: 0.5, stop: 1.5, step: 0.1}}
   - {path: fem.regions.terminal_slip.modulus_MPa, relative: true, range: {start: 0.5, stop: 1.5, step: 0.1}}
 split: true
-# Each region's levels run in sequence in one worker, each FE solve starting from the
-# previous level's solution (one posture step instead of the three-step ramp): fewer Newton
-# iterations, same equilibria to solver tolerance (benchmarks/sweep.py measures both).
+# Per posture the nominal case is solved first (from rest); then each region's levels run
+# outward from nominal (110 %, 90 %, 120 %, ...), each FE solve starting from the nearest
+# finished level's solution (one posture step, and the force ramp from its loaded state):
+# about a tenth of the Newton iterations, and every variant continues the nominal
+# equilibrium of the hood (benchmarks/sweep.py measures the saving).
 warm_start: true
 report:
   strain: strain_percent

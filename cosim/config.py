@@ -99,12 +99,25 @@ def _cross_checks(cfg: Config):
 # --------------------------------------------------------------------------------------
 # raw YAML: extends and overrides
 
+#: libyaml's parser when PyYAML was built with it (about 10x faster; same documents)
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_PARSED: dict[tuple, Any] = {}   # (path, mtime, size) -> parsed document: a sweep reads its bases per case
+
+
 def _read_yaml(path: str) -> dict:
     if not os.path.isfile(path):
         raise ConfigError(ConfigProblem("", path, "config file not found"))
+    stat = os.stat(path)
+    key = (path, stat.st_mtime_ns, stat.st_size)
+    if key not in _PARSED:
+        _PARSED[key] = _parse_yaml(path)
+    return copy.deepcopy(_PARSED[key])
+
+
+def _parse_yaml(path: str) -> dict:
     try:
         with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
+            data = yaml.load(fh, Loader=_LOADER)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

@@ -53,7 +53,7 @@ from cosim.anatomy import segment_poses
 from .model import FEModel, Potential, potential, potential_energy, tendon_load_vector
 from .newton import OrderedSolver, minimize
 
-__all__ = ["StepRecord", "FESolution", "solve_posture", "kinematic_guess"]
+__all__ = ["StepRecord", "FESolution", "WarmGuess", "solve_posture", "kinematic_guess", "warm_guess"]
 
 log = logging.getLogger(__name__)
 
@@ -81,6 +81,29 @@ class FESolution:
     @property
     def newton_iterations(self) -> int:
         return sum(s.iterations for s in self.steps)
+
+
+@dataclass(frozen=True)
+class WarmGuess:
+    """A neighbouring solution at the same posture, as node deviations (N, 3) from the bones' rigid motion.
+
+    Deviations in the bone-following frames (:func:`_pull`) rather than
+    displacements: pushed forward with the target posture's frames they are
+    exactly the neighbour's equilibrium, so a sweep over a material value can
+    start each solve there. ``loaded`` (optional) is the neighbour's loaded
+    state under the same tendons: the force ramp starts from it when its energy
+    is lower than the unloaded state's.
+    """
+
+    unloaded: np.ndarray
+    loaded: np.ndarray | None = None
+
+
+def warm_guess(model: "FEModel", sol: "FESolution") -> WarmGuess:
+    """The :class:`WarmGuess` a converged solution offers its neighbours."""
+    skin = _skin(model, sol.posture)
+    loaded = _pull(model, sol.u_loaded, skin) if sol.u_loaded is not sol.u_unloaded else None
+    return WarmGuess(_pull(model, sol.u_unloaded, skin), loaded)
 
 
 def _blend(v: np.ndarray) -> np.ndarray:
@@ -185,7 +208,8 @@ def kinematic_guess(model: FEModel, posture: dict) -> np.ndarray:
 
 
 def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: FESolution,
-          describe, solver: OrderedSolver | None = None) -> tuple[np.ndarray, bool, str]:
+          describe, solver: OrderedSolver | None = None,
+          end_guess: np.ndarray | None = None) -> tuple[np.ndarray, bool, str]:
     """Take ``state_at(fraction) -> (posture, load)`` from fraction 0 to 1 adaptively.
 
     Predictor (co-rotational secant): every accepted state is pulled back into
@@ -197,7 +221,8 @@ def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: 
     the bones, the bands stretching) are extrapolated. With one state only
     (the first step) the deviations are carried unchanged: from rest that is
     :func:`kinematic_guess`. With a fixed posture (the force ramp) it is the
-    ordinary secant.
+    ordinary secant. ``end_guess`` (deviations, as the history's) is one more
+    candidate for the step to the full fraction: a neighbour's solution there.
     """
     cfg = model.config.solver
     done, delta, cuts = 0.0, 1.0 / steps, 0
@@ -215,6 +240,8 @@ def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: 
         if len(history) >= 2 and history[-1][0] > history[-2][0]:
             (f0, d0), (f1, d1) = history[-2], history[-1]
             candidates.append(d1 + (d1 - d0) * (target - f1) / (f1 - f0))
+        if end_guess is not None and target == 1.0:
+            candidates.append(end_guess)
         guesses = [_push(model, d, skin) for d in candidates]
         if cfg.project_predictor:
             guesses = [_project_out(model, g, posture) for g in guesses]
@@ -256,19 +283,30 @@ def _energy_residual_tangent(model: FEModel, u: np.ndarray, posture: dict, load:
 
 
 def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
-                  u0: np.ndarray | None = None, unloaded: FESolution | None = None) -> FESolution:
+                  u0: np.ndarray | None = None, unloaded: FESolution | None = None,
+                  warm: WarmGuess | None = None) -> FESolution:
     """Equilibrium of the apparatus at joint angles ``posture`` [rad] under ``tendon_forces`` [N].
 
     Starts from rest (or from ``u0``, a solution at rest posture), ramps the joint
     angles, then the tendon forces. ``unloaded``: an earlier solution at the same
     posture whose posture ramp converged; its unloaded state is reused and only the
-    force ramp runs (the path from rest is the same, so is the result).
+    force ramp runs (the path from rest is the same, so is the result). ``warm``: a
+    neighbour's solution at this posture (:func:`warm_guess`, e.g. another modulus):
+    the posture ramp goes to it in one step (halved if Newton fails from there) and
+    the force ramp may start from its loaded state; the equilibrium reached is the
+    one next to the neighbour's, to solver tolerance.
     """
     if unloaded is not None:
         if unloaded.posture != dict(posture) or unloaded.u_unloaded is None:
             raise ValueError("the reused unloaded state is of another posture")
         return _force_ramp(model, dict(posture), tendon_forces, np.array(unloaded.u_unloaded, float),
-                           OrderedSolver(), reused=True)
+                           OrderedSolver(), reused=True,
+                           end_guess=warm.loaded if warm is not None else None)
+    if warm is not None and warm.unloaded.shape != model.mesh.points.shape:
+        raise ValueError("the warm guess is of another mesh")
+    if warm is not None:  # a deviation at rest is a displacement (the frames are the identity there)
+        u0 = np.zeros(model.ndofs)
+        u0[model.dofs] = warm.unloaded
     u = np.zeros(model.ndofs) if u0 is None else np.array(u0, float)
     zero = np.zeros(model.ndofs)
     solver = OrderedSolver()  # one fill-reducing ordering for every Newton step of this solve
@@ -276,17 +314,20 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
                      u_loaded=u, converged=False, message="")
     deg = lambda f: ", ".join(f"{j} {np.degrees(f * a):.1f}" for j, a in posture.items()) + " deg"  # noqa: E731
     at = lambda f: {j: f * a for j, a in posture.items()}  # noqa: E731
-    u, ok, msg = _ramp(model, u, lambda f: (at(f), zero), "posture", model.config.solver.rotation_steps,
+    steps = 1 if warm is not None else model.config.solver.rotation_steps
+    u, ok, msg = _ramp(model, u, lambda f: (at(f), zero), "posture", steps,
                        out, lambda f: "posture " + deg(f), solver)
     out.u_unloaded = u
     if not ok:
         out.message = msg
         return out
-    return _force_ramp(model, posture, tendon_forces, u, solver, out=out)
+    return _force_ramp(model, posture, tendon_forces, u, solver, out=out,
+                       end_guess=warm.loaded if warm is not None else None)
 
 
 def _force_ramp(model: FEModel, posture: dict, tendon_forces: dict, u: np.ndarray, solver,
-                out: FESolution | None = None, reused: bool = False) -> FESolution:
+                out: FESolution | None = None, reused: bool = False,
+                end_guess: np.ndarray | None = None) -> FESolution:
     """The tendon-force ramp from the unloaded state ``u`` at ``posture``."""
     if out is None:
         out = FESolution(posture=dict(posture), tendon_forces=dict(tendon_forces), u_unloaded=u,
@@ -298,7 +339,7 @@ def _force_ramp(model: FEModel, posture: dict, tendon_forces: dict, u: np.ndarra
     if np.any(full_load):
         u, ok, msg = _ramp(model, u, lambda f: (posture, f * full_load), "force",
                            model.config.solver.force_steps, out,
-                           lambda f: f"posture {deg}, {100 * f:.0f} % of {forces}", solver)
+                           lambda f: f"posture {deg}, {100 * f:.0f} % of {forces}", solver, end_guess)
     out.u_loaded = u
     out.converged = ok
     out.message = (msg or "converged") + (" (posture ramp reused)" if reused else "")

@@ -198,6 +198,28 @@ def test_fe_apparatus_reuses_the_posture_ramp_with_the_same_result():
         assert second[j] == pytest.approx(fresh[j], rel=1e-6, abs=1e-9)
 
 
+def test_warm_guess_from_a_neighbouring_modulus_reaches_the_cold_equilibrium_in_fewer_iterations():
+    """The sweep's warm start (fem.solve.WarmGuess): same equilibrium as a cold solve, a fraction of the work."""
+    from fem.model import build_fe_model
+    from fem.outputs import slip_strains
+    from fem.solve import solve_posture, warm_guess
+    path = os.path.join(CONFIGS, "validate_fingertip.yaml")
+    nominal = cosim.load_config(path, ["fem.mesh.size_mm=3"])
+    softer = cosim.load_config(path, ["fem.mesh.size_mm=3", "fem.regions.lateral_bands.modulus_MPa=94.8"])
+    posture, forces = dict(nominal.study.posture), {"EDC": 3.0}
+    m0, m1 = build_fe_model(nominal.anatomy, nominal.fem), build_fe_model(softer.anatomy, softer.fem)
+    neighbour = solve_posture(m0, posture, forces)
+    cold = solve_posture(m1, posture, forces)
+    warm = solve_posture(m1, posture, forces, warm=warm_guess(m0, neighbour))
+    assert neighbour.converged and cold.converged and warm.converged
+    assert [s.phase for s in warm.steps] == ["posture", "force"]      # one step each, no ramp
+    assert warm.newton_iterations < 0.5 * cold.newton_iterations
+    a, b = slip_strains(m1, cold), slip_strains(m1, warm)
+    for key in a:
+        assert b[key] == pytest.approx(a[key], rel=1e-5, abs=1e-9)
+    assert np.max(np.abs(warm.u_loaded - cold.u_loaded)) < 1e-7     # metres
+
+
 def test_surrogate_answers_near_samples_solves_far_ones_and_is_exact_on_a_plane():
     from types import SimpleNamespace
     from cosim.coupling.surrogate import SurrogateApparatus

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -14,7 +15,9 @@ import yaml
 from cosim.errors import ConfigError
 from cosim.sweep import expand, load_spec, run_sweep
 from cosim.sweep.report import write_reports
+from cosim.sweep.cases import plan
 from cosim.sweep.store import CaseStore
+from cosim.sweep.warm import distance, point_of
 from cosim.sweep.worker import run_case
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -114,6 +117,35 @@ def test_shipped_sweeps_expand(name, n):
     if not os.path.isfile(os.path.join(CONFIGS, "validate_fingertip.yaml")):
         pytest.skip("configs/validate_fingertip.yaml (the cosimulated fingertip study) is not present")
     assert len(expand(load_spec(os.path.join(CONFIGS, name)))) == n
+
+
+def test_warm_start_plan_is_a_tree_per_posture_from_the_nominal_case():
+    """Postures 5/6 and 8/9 (the same angles) share a family; the fingertip muscles share one posture."""
+    cases = expand(load_spec(os.path.join(CONFIGS, "sweep_modulus.yaml")))
+    chains = plan(cases, warm_start=True)
+    assert sorted(c.id for chain, _ in chains for c in chain) == sorted(c.id for c in cases)
+    roots = [i for i, (_, parent) in enumerate(chains) if parent is None]
+    # 7 distinct strain postures + the fingertip posture; each root holds only nominal cases
+    assert len(roots) == 8
+    assert all(not point_of(c.labels) for i in roots for c in chains[i][0])
+    assert {len(chains[i][0]) for i in roots} == {1, 2, 4}
+    branches = [chain for chain, parent in chains if parent is not None]
+    assert len(branches) == 8 * 5 and all(parent in roots for _, parent in chains if parent is not None)
+    strain = next(b for b in branches if b[0].base == "strain" and len(b) == 10)
+    factors = [c.labels["factor"] for c in strain]   # outward from nominal in log factor
+    assert factors[:4] == [1.1, 0.9, 1.2, 0.8] and sorted(factors) == [0.5, 0.6, 0.7, 0.8, 0.9, 1.1, 1.2, 1.3, 1.4, 1.5]
+    assert [abs(math.log(f)) for f in factors] == sorted(abs(math.log(f)) for f in factors)
+    tip = next(b for b in branches if b[0].base == "fingertip")
+    assert [c.labels["split"] for c in tip[:4]] == ["EDC", "EI", "FPI", "LUM"]
+    assert len({c.labels["factor"] for c in tip[:4]}) == 1
+    assert plan(cases, warm_start=False) == [([c], None) for c in cases]
+
+
+def test_warm_start_distance_is_in_log_factors():
+    assert distance({"a": 1.1}, {}) == pytest.approx(math.log(1.1))
+    assert distance({"a": 0.5}, {"a": 2.0}) == pytest.approx(math.log(4.0))
+    assert distance({"a": 1.1}, {"b": 1.1}) == pytest.approx(2 * math.log(1.1))
+    assert distance({"c": "x"}, {"c": "y"}) == 1.0 and distance({"c": "x"}, {"c": "x"}) == 0.0
 
 
 # --------------------------------------------------------------------------------------

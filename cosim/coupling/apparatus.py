@@ -61,11 +61,14 @@ class FeApparatus:
     posture ramp and its passive moments. A solve that does not converge raises
     :class:`cosim.errors.ConvergenceError` with the solver's message (step,
     posture, residual). With ``subtract_passive=False`` the moments include the
-    passive ones (the apparatus resisting a movement).
+    passive ones (the apparatus resisting a movement). ``warm_start`` (a sweep's
+    :class:`cosim.sweep.warm.WarmStart`) offers each new posture a neighbouring
+    case's solution to start from.
     """
 
-    def __init__(self, model, keep_solutions: bool = False, subtract_passive: bool = True):
+    def __init__(self, model, keep_solutions: bool = False, subtract_passive: bool = True, warm_start=None):
         self.model = model
+        self.warm_start = warm_start
         self.subtract_passive = subtract_passive
         self.stats = ApparatusStats()
         self.keep_solutions = keep_solutions
@@ -83,14 +86,18 @@ class FeApparatus:
         start = time.perf_counter()
         at = {j: float(posture.get(j, 0.0)) for j in joints}
         reuse = self._unloaded if self._unloaded is not None and self._unloaded[0].posture == at else None
-        sol = solve_posture(self.model, at, forces, unloaded=reuse[0] if reuse else None)
+        guess = self.warm_start.guess(self.model, at, forces) if self.warm_start is not None else None
+        sol = solve_posture(self.model, at, forces, unloaded=reuse[0] if reuse else None, warm=guess)
+        if self.warm_start is not None:
+            self.warm_start.solved(self.model, sol)
         elapsed = time.perf_counter() - start
         self.stats.solves += 1
         self.stats.newton_iterations += sol.newton_iterations
         self.stats.wall_time_s += elapsed
         self.stats.records.append({"posture_deg": {j: float(np.degrees(a)) for j, a in at.items()},
                                    "tendon_forces_N": forces, "converged": sol.converged,
-                                   "newton_iterations": sol.newton_iterations, "wall_time_s": elapsed})
+                                   "newton_iterations": sol.newton_iterations, "wall_time_s": elapsed,
+                                   "warm_start": guess is not None})
         if not sol.converged:
             raise ConvergenceError(f"FE apparatus: {sol.message}")
         if reuse is None:

@@ -26,7 +26,7 @@ __all__ = ["run"]
 log = logging.getLogger(__name__)
 
 
-def run(cfg, out_dir: str, progress=None, apparatus=None) -> dict:
+def run(cfg, out_dir: str, progress=None, apparatus=None, plots: bool = True) -> dict:
     study = cfg.study
     model = build_finger(cfg.anatomy, cfg.mbd)
     data = new_data(model)
@@ -48,7 +48,7 @@ def run(cfg, out_dir: str, progress=None, apparatus=None) -> dict:
                              moment_scale=study.coupling.moment_scale, force_scale=study.coupling.force_scale,
                              stop_on_nonconvergence=study.coupling.on_nonconvergence == "stop",
                              verify=surrogate.verify if surrogate else None, progress=progress)
-    _write(out_dir, model, res)
+    _write(out_dir, model, res, plots)
     joints = model.joint_names
     iterations = [w.iterations for w in res.windows]
     summary = {
@@ -83,7 +83,7 @@ def run(cfg, out_dir: str, progress=None, apparatus=None) -> dict:
     return summary
 
 
-def _write(out_dir: str, model, res) -> None:
+def _write(out_dir: str, model, res, plots: bool = True) -> None:
     joints, names = model.joint_names, model.muscles.names
     header = (["t_s"] + [f"{j}_deg" for j in joints] + [f"{j}_velocity_deg_s" for j in joints]
               + [f"force_{n}_N" for n in names] + [f"apparatus_{j}_Nm" for j in joints])
@@ -97,7 +97,8 @@ def _write(out_dir: str, model, res) -> None:
               ([w.index, w.t_start, w.t_end, w.iterations, w.converged, w.repeats,
                 *[w.posture_deg[j] for j in joints], *[w.joint_moments_Nm[j] for j in joints]]
                for w in res.windows))
-    _plot(os.path.join(out_dir, "cosim_forward.png"), res, joints)
+    if plots:
+        _plot(os.path.join(out_dir, "cosim_forward.png"), res, joints)
 
 
 def _plot(path: str, res, joints) -> None:

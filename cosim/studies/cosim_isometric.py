@@ -82,7 +82,8 @@ def case_record(case: FingertipCase, published: dict) -> dict:
     return rec
 
 
-def run(cfg, out_dir: str, progress=None, apparatus=None) -> dict:
+def run(cfg, out_dir: str, progress=None, apparatus=None, warm_start=None, plots: bool = True) -> dict:
+    """The held-finger cosimulation of every case; ``warm_start`` and ``plots=False`` as in fe_strain."""
     from fem.model import build_fe_model
     study = cfg.study
     model = build_finger(cfg.anatomy, cfg.mbd)
@@ -91,7 +92,7 @@ def run(cfg, out_dir: str, progress=None, apparatus=None) -> dict:
     fe = None
     if apparatus is None:
         fe = build_fe_model(cfg.anatomy, cfg.fem)
-        apparatus = FeApparatus(fe, keep_solutions=study.write_fields)
+        apparatus = FeApparatus(fe, keep_solutions=study.write_fields, warm_start=warm_start)
     interface = (check_frames(fe, model, data, [study.posture, {}]) if fe is not None
                  else {"checked": False, "reason": "custom apparatus"})
     scheme = make_scheme(study.coupling)
@@ -120,7 +121,8 @@ def run(cfg, out_dir: str, progress=None, apparatus=None) -> dict:
                 raise ConvergenceError(f"case {case.name}: coupling did not converge in {res.iterations} "
                                        "iterations")
     _write_tables(out_dir, records, log_rows)
-    _plots(out_dir, records)
+    if plots:
+        _plots(out_dir, records)
     errors = {r["name"]: r["percent_error"]["cosimulated"] for r in records if "percent_error" in r}
     summary = {"study": "cosim_isometric", "posture_deg": {j: float(np.degrees(a)) for j, a in study.posture.items()},
                "scheme": scheme.name, "cases": records, "interface": interface,

@@ -49,12 +49,14 @@ def posture_record(model, sol, name: str) -> dict:
     return rec
 
 
-def run(cfg, out_dir: str, progress=None, warm_start=None) -> dict:
+def run(cfg, out_dir: str, progress=None, warm_start=None, plots: bool = True) -> dict:
     """Solve every posture; ``warm_start`` (optional, used by sweeps) supplies initial guesses.
 
-    ``warm_start.initial_guess(model, name, posture)`` returns ``u0`` for
-    :func:`fem.solve.solve_posture` (or None: start from rest), and
-    ``warm_start.solved(model, name, solution)`` is told each result.
+    ``warm_start.guess(model, posture, tendon_forces)`` returns a
+    :class:`fem.solve.WarmGuess` (or None: start from rest), and
+    ``warm_start.solved(model, solution)`` is told each result
+    (:class:`cosim.sweep.warm.WarmStart`). ``plots=False`` skips the PNG (a sweep's
+    cases are read from their records).
     """
     study = cfg.study
     model = build_fe_model(cfg.anatomy, cfg.fem)
@@ -63,16 +65,18 @@ def run(cfg, out_dir: str, progress=None, warm_start=None) -> dict:
     forces = dict(study.tendon_forces)
     cases = []
     for i, named in enumerate(study.postures):
-        u0 = warm_start.initial_guess(model, named.name, dict(named.posture)) if warm_start else None
-        sol = solve_posture(model, dict(named.posture), forces, u0=u0)
+        guess = warm_start.guess(model, dict(named.posture), forces) if warm_start else None
+        sol = solve_posture(model, dict(named.posture), forces, warm=guess)
         if warm_start:
-            warm_start.solved(model, named.name, sol)
+            warm_start.solved(model, sol)
         rec = posture_record(model, sol, named.name)
         if named.name in measured:
             rec["measured_percent"] = {k: {"mean": m, "sd": s} for k, (m, s) in measured[named.name].items()}
         write_json(os.path.join(out_dir, "cases", f"{named.name}.json"), rec)
         if study.write_fields:
             write_fields(model, sol, os.path.join(out_dir, "fields"), named.name)
+        if guess is not None:
+            rec["warm_start"] = True
         cases.append(rec)
         if progress:
             progress(i + 1, len(study.postures), named.name)
@@ -89,8 +93,9 @@ def run(cfg, out_dir: str, progress=None, warm_start=None) -> dict:
         if values:
             comparison[key] = {"ours_min": min(values), "ours_max": max(values),
                                "published_range": published.get(key)}
-    from .plots import plot_slip_strains
-    plot_slip_strains(os.path.join(out_dir, "slip_strains.png"), cases, published, measured)
+    if plots:
+        from .plots import plot_slip_strains
+        plot_slip_strains(os.path.join(out_dir, "slip_strains.png"), cases, published, measured)
     return {"study": "fe_strain", "cases": cases, "all_converged": len(ok) == len(cases),
             "n_elements": int(model.mesh.hexes.shape[0]), "n_nodes": int(model.mesh.points.shape[0]),
             "strain_range_vs_published": comparison,

@@ -13,7 +13,7 @@ from ..results import write_csv
 __all__ = ["run"]
 
 
-def run(cfg, out_dir: str, progress=None) -> dict:
+def run(cfg, out_dir: str, progress=None, plots: bool = True) -> dict:
     study = cfg.study
     model = build_finger(cfg.anatomy, cfg.mbd)
     data = new_data(model)
@@ -28,7 +28,8 @@ def run(cfg, out_dir: str, progress=None) -> dict:
     rows = (np.concatenate([[t], np.degrees(res.q[k]), np.degrees(res.v[k]), res.activation[k],
                             res.force[k]]) for k, t in enumerate(res.t))
     write_csv(os.path.join(out_dir, "trajectory.csv"), header, rows)
-    _plot(os.path.join(out_dir, "joint_angles.png"), res.t, np.degrees(res.q), joints)
+    if plots:
+        _plot(os.path.join(out_dir, "joint_angles.png"), res.t, np.degrees(res.q), joints)
     if not res.success:
         raise CosimError(f"forward dynamics stopped at t = {res.t[-1]:.4g} s: {res.message}")
     return {

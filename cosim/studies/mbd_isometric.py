@@ -41,7 +41,7 @@ def case_summary(model: FingerModel, res: IsometricResult, posture: dict) -> dic
     }
 
 
-def run(cfg, out_dir: str, progress=None) -> dict:
+def run(cfg, out_dir: str, progress=None, plots: bool = True) -> dict:
     study: IsometricStudy = cfg.study
     model = build_finger(cfg.anatomy, cfg.mbd)
     data = new_data(model)
@@ -60,10 +60,11 @@ def run(cfg, out_dir: str, progress=None) -> dict:
         if progress:
             progress(i + 1, len(study.cases), case.name)
     _write_table(os.path.join(out_dir, "fingertip_forces.csv"), cases)
-    from .plots import plot_sagittal_forces
-    plot_sagittal_forces(os.path.join(out_dir, "fingertip_forces.png"),
-                         {c["name"]: c["fingertip_force_N"]["distal"] for c in cases},
-                         title="MBD fingertip forces, distal phalanx sagittal plane")
+    if plots:
+        from .plots import plot_sagittal_forces
+        plot_sagittal_forces(os.path.join(out_dir, "fingertip_forces.png"),
+                             {c["name"]: c["fingertip_force_N"]["distal"] for c in cases},
+                             title="MBD fingertip forces, distal phalanx sagittal plane")
     return {"study": "mbd_isometric", "cases": cases,
             "all_steady": all(c["steady"] for c in cases)}
 

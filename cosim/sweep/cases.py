@@ -15,7 +15,7 @@ from typing import Any
 from ..config import apply_overrides, config_hash, load_config, load_raw
 from .spec import Axis, SweepSpec, base_value
 
-__all__ = ["Case", "expand", "case_id", "chains"]
+__all__ = ["Case", "expand", "case_id", "plan"]
 
 _SPLITTABLE = ("postures", "cases")
 
@@ -107,13 +107,49 @@ def expand(spec: SweepSpec) -> list[Case]:
     return cases
 
 
-def chains(cases: list[Case], warm_start: bool) -> list[list[Case]]:
-    """Group cases into tasks: one case each, or (warm starts) the levels of one axis in order,
-    so that each solve starts from its neighbour's solution, whichever executor runs the task."""
+def _family(case: Case) -> tuple:
+    """Cases that solve the same FE posture: same base and configuration, same split posture.
+
+    A posture split keys on the posture itself, not its name (the reference
+    study's postures 5/6 and 8/9 are the same), a case split (the muscles of a
+    held-finger study) shares the study's one posture.
+    """
+    entry = case.overrides.get("study.postures")
+    shape = (json.dumps({k: v for k, v in entry[0].items() if k != "name"}, sort_keys=True, default=str)
+             if isinstance(entry, list) and entry and isinstance(entry[0], dict) else None)
+    return (case.base, case.labels.get("configuration"), shape)
+
+
+def plan(cases: list[Case], warm_start: bool) -> list[tuple[list[Case], int | None]]:
+    """Chains of cases, each with the index of the chain whose warm-start carrier seeds it.
+
+    Without warm starts every case is its own chain. With them, each family of
+    cases at one FE posture (:func:`_family`) is a tree: its nominal cases first
+    (a cold solve), then one chain per axis seeded by the nominal chain, its
+    levels ordered outward from nominal (1.1, 0.9, 1.2, 0.8, ...) so that each
+    level starts from the solution of the level next to it
+    (:class:`cosim.sweep.warm.WarmStart` picks the nearest). The chains of a
+    family run in parallel once its nominal chain has finished.
+    """
     if not warm_start:
-        return [[c] for c in cases]
-    groups: dict[tuple, list[Case]] = {}
+        return [([c], None) for c in cases]
+    from .warm import distance, point_of
+    order = {c.id: i for i, c in enumerate(cases)}
+    families: dict[tuple, list[Case]] = {}
     for c in cases:
-        key = (c.base, c.labels.get("configuration"), c.labels.get("axis"), c.labels.get("split"))
-        groups.setdefault(key, []).append(c)
-    return [sorted(g, key=lambda c: (c.labels.get("factor") or 0.0)) for g in groups.values()]
+        families.setdefault(_family(c), []).append(c)
+    out: list[tuple[list[Case], int | None]] = []
+    for members in families.values():
+        nominal = [c for c in members if not point_of(c.labels)]
+        root = None
+        if nominal:
+            root = len(out)
+            out.append((nominal, None))
+        branches: dict[Any, list[Case]] = {}
+        for c in members:
+            if point_of(c.labels):
+                branches.setdefault(c.labels.get("axis"), []).append(c)
+        for branch in branches.values():
+            branch.sort(key=lambda c: (round(distance(point_of(c.labels), {}), 9), order[c.id]))
+            out.append((branch, root))
+    return out

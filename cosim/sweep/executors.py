@@ -1,8 +1,13 @@
-"""Executors: run tasks somewhere and yield their records as they finish.
+"""Executors: run the chains of a sweep plan somewhere and yield each case's record as it finishes.
 
-An executor only moves work and results; :func:`cosim.sweep.worker.run_task`
-does the computing, so every executor gives the same records. Completion
-order does not matter: records are keyed by case id (FMPy sweep style).
+An executor only moves work and results; :func:`cosim.sweep.worker.run_step`
+does the computing, and :func:`_drive` (shared by all executors) decides what
+runs next: the next case of a chain once its predecessor is back, with the
+warm-start carrier the predecessor returned, and a family's axis chains once
+its nominal chain is done. So every executor runs the same cases from the same
+carriers and gives the same records, and each record reaches the store the
+moment its case finishes. Completion order does not matter: records are keyed
+by case id (FMPy sweep style).
 """
 from __future__ import annotations
 
@@ -12,11 +17,13 @@ import logging
 import multiprocessing
 import os
 from contextlib import contextmanager
-from typing import Callable, Iterator
+import copy
+from typing import Callable, Iterable, Iterator
 
 from ..errors import ConfigError, ConfigProblem
 from .cases import Case
-from .worker import run_task
+from .warm import WarmStart
+from .worker import run_step
 
 __all__ = ["EXECUTORS", "executor_for", "run_local", "run_dask"]
 
@@ -41,7 +48,41 @@ def _single_threaded_children() -> Iterator[None]:
                 os.environ[k] = v
 
 
-def run_local(tasks: list[list[Case]], *, workers: int, warm_start: bool,
+Plan = list[tuple[list[Case], "int | None"]]
+
+
+def _drive(submit: Callable, first_done: Callable[[list], Iterable], plan: Plan,
+           warm_start: bool) -> Iterator[list[dict]]:
+    """Submit cases as their chains allow; yield ``[record]`` per finished case.
+
+    ``submit(case, carrier) -> future`` of ``(record, carrier)``;
+    ``first_done(futures)`` blocks until at least one is done and returns those.
+    """
+    children: dict[int, list[int]] = {}
+    for i, (_, parent) in enumerate(plan):
+        if parent is not None:
+            children.setdefault(parent, []).append(i)
+    pending: dict = {}
+
+    def start(chain: int, position: int, carrier) -> None:
+        pending[submit(plan[chain][0][position], carrier)] = (chain, position)
+
+    for i, (_, parent) in enumerate(plan):
+        if parent is None:
+            start(i, 0, WarmStart() if warm_start else None)
+    while pending:
+        for fut in list(first_done(list(pending))):
+            chain, position = pending.pop(fut)
+            record, carrier = fut.result()
+            yield [record]
+            if position + 1 < len(plan[chain][0]):
+                start(chain, position + 1, carrier)
+            else:
+                for child in children.get(chain, ()):  # each axis chain gets its own copy
+                    start(child, 0, copy.deepcopy(carrier))
+
+
+def run_local(plan: Plan, *, workers: int, warm_start: bool,
               scheduler: str | None = None) -> Iterator[list[dict]]:
     """A local process pool (fresh interpreters, so workers share no state with the parent)."""
     if scheduler:
@@ -49,20 +90,25 @@ def run_local(tasks: list[list[Case]], *, workers: int, warm_start: bool,
                                         "--executor dask"))
     with _single_threaded_children(), cf.ProcessPoolExecutor(
             max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(run_task, t, warm_start) for t in tasks]
+        futures: list = []
+
+        def submit(case, carrier):
+            futures.append(pool.submit(run_step, case, carrier))
+            return futures[-1]
+
         try:
-            for fut in cf.as_completed(futures):
-                yield fut.result()
+            yield from _drive(submit, lambda fs: cf.wait(fs, return_when=cf.FIRST_COMPLETED).done,
+                              plan, warm_start)
         finally:
             for fut in futures:
                 fut.cancel()
 
 
-def run_dask(tasks: list[list[Case]], *, workers: int, warm_start: bool,
+def run_dask(plan: Plan, *, workers: int, warm_start: bool,
              scheduler: str | None = None) -> Iterator[list[dict]]:
     """Dask distributed: an existing scheduler (``scheduler`` address) or a LocalCluster of ``workers``."""
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster, wait
     except ImportError:
         raise ConfigError(ConfigProblem("--executor", "dask", "dask.distributed is not installed",
                                         'pip install "finger-cosim[dask]"')) from None
@@ -74,9 +120,8 @@ def run_dask(tasks: list[list[Case]], *, workers: int, warm_start: bool,
                                                       processes=True, dashboard_address=":0")
         client = Client(scheduler or cluster)
         try:
-            futures = [client.submit(run_task, t, warm_start, pure=False) for t in tasks]
-            for fut in as_completed(futures):
-                yield fut.result()
+            yield from _drive(lambda case, carrier: client.submit(run_step, case, carrier, pure=False),
+                              lambda fs: wait(fs, return_when="FIRST_COMPLETED").done, plan, warm_start)
         finally:
             client.close()
             if cluster is not None:

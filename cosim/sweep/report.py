@@ -18,7 +18,7 @@ from ..results import versions, write_csv, write_json
 from .cases import Case
 from .spec import SweepSpec
 
-__all__ = ["rows", "findings", "write_reports", "sweep_hash"]
+__all__ = ["rows", "findings", "write_reports", "sweep_hash", "warm_start_saving"]
 
 _STRAINS = ("CS", "TS")
 
@@ -159,6 +159,31 @@ def _influence(swept: list[dict], nominal: dict[str, dict]) -> dict[str, dict]:
     return out
 
 
+def warm_start_saving(records: list[dict]) -> dict:
+    """Per base: Newton iterations and wall time of the cold and the warm-started cases.
+
+    In a warm-started sweep the cold cases are the nominal ones (one solve from
+    rest per posture family, :func:`cosim.sweep.cases.plan`), the others start from
+    a neighbour; ``saving`` is 1 - warm/cold mean Newton iterations.
+    """
+    out: dict[str, dict] = {}
+    for base in sorted({r.get("base") for r in records if r.get("base")}):
+        mine = [r for r in records if r.get("base") == base and r.get("status") == "ok"
+                and r.get("newton_iterations") is not None]
+        entry: dict[str, Any] = {}
+        for kind, group in (("cold", [r for r in mine if not r.get("warm_start")]),
+                            ("warm", [r for r in mine if r.get("warm_start")])):
+            if group:
+                entry[f"{kind}_cases"] = len(group)
+                entry[f"{kind}_mean_newton_iterations"] = sum(r["newton_iterations"] for r in group) / len(group)
+                entry[f"{kind}_mean_wall_time_s"] = sum(r.get("wall_time_s", 0.0) for r in group) / len(group)
+        if "cold_cases" in entry and "warm_cases" in entry and entry["cold_mean_newton_iterations"] > 0:
+            entry["saving"] = 1.0 - entry["warm_mean_newton_iterations"] / entry["cold_mean_newton_iterations"]
+        if entry.get("warm_cases"):
+            out[base] = entry
+    return out
+
+
 _COLUMNS = ("case_id", "base", "configuration", "axis", "factor", "value", "record", "status", "CS", "TS",
             "magnitude", "direction", "newton_iterations")
 
@@ -174,8 +199,9 @@ def write_reports(spec: SweepSpec, cases: list[Case], records: list[dict], out_d
                "n_failed": len(failed), "failed": failed,
                "cases": [{"id": r["id"], "labels": r.get("labels", {}), "overrides": r.get("overrides", {}),
                           "status": r.get("status"), "newton_iterations": r.get("newton_iterations"),
+                          "warm_start": r.get("warm_start", False), "wall_time_s": r.get("wall_time_s"),
                           "results": r.get("results", {})} for r in records],
-               "findings": found, **(extra or {})}
+               "findings": found, "warm_start": warm_start_saving(records), **(extra or {})}
     write_json(os.path.join(out_dir, "summary.json"), summary)
     write_csv(os.path.join(out_dir, "cases.csv"), _COLUMNS, ([r[c] if r[c] is not None else "" for c in _COLUMNS]
                                                             for r in rs))

@@ -14,7 +14,7 @@ from typing import TextIO
 
 from ..errors import ConfigError, ConfigProblem
 from ..results import write_json
-from .cases import chains, expand
+from .cases import expand, plan
 from .executors import executor_for
 from .progress import Progress
 from .report import write_reports
@@ -57,7 +57,7 @@ def run_sweep(spec_path: str, out_dir: str, *, executor: str = "local", workers:
              executor, workers)
     progress = Progress(len(cases), stream if stream is not None else sys.stderr, skipped=len(finished))
     start = time.perf_counter()
-    for records in run(chains(todo, spec.warm_start), workers=workers, warm_start=spec.warm_start,
+    for records in run(plan(todo, spec.warm_start), workers=workers, warm_start=spec.warm_start,
                        scheduler=scheduler):
         for record in records:
             store.put(record)

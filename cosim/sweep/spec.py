@@ -115,8 +115,10 @@ class SweepSpec:
                                      "(e.g. adhesion configurations), crossed with the axes")
     split: bool = setting(Boolean(), True, doc="split a study's postures (study.postures) or cases "
                           "(study.cases) into one sweep case each, so they run in parallel")
-    warm_start: bool = setting(Boolean(), False, doc="start each FE solve from the previous level's "
-                               "solution along an axis (cases of one axis then run in sequence)")
+    warm_start: bool = setting(Boolean(), False, doc="start each FE solve from a neighbour's solution: "
+                               "per FE posture the nominal cases first (from rest), then each axis's levels "
+                               "outward from nominal, each from the nearest finished level (the cases of one "
+                               "axis and posture then run in sequence; cosim.sweep.cases.plan)")
     report: ReportKeys = setting(Nested(ReportKeys), factory=ReportKeys, doc="result keys the report reads")
 
     def _check(self) -> Iterator[tuple]:

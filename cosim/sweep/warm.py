@@ -1,0 +1,87 @@
+"""Warm starts: each FE solve of a sweep starts from the nearest finished neighbour's solution.
+
+A :class:`WarmStart` travels along a chain of cases (:func:`cosim.sweep.cases.plan`)
+from worker to worker with the case records. It keeps every solution of the
+chain as a :class:`fem.solve.WarmGuess` (node deviations from the bones' rigid
+motion) by posture; a new solve at that posture starts from the solution whose
+sweep point (axis factors) is nearest to its own, so a chain that branches from
+the nominal case continues the nominal equilibrium level by level. The loaded
+state is offered only for the same tendons (the force ramp of another muscle
+would start from the wrong side).
+
+Why this matters beyond speed: at MCP 60 deg the hood has more than one
+equilibrium (README, path dependence). Continued from the nominal solution, a
+modulus variant stays on the nominal branch, so the sweep measures the effect
+of the modulus, not of a jump between branches.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+from fem.solve import WarmGuess, warm_guess
+
+__all__ = ["WarmStart", "point_of", "distance"]
+
+
+def point_of(labels: Mapping[str, Any]) -> dict[str, Any]:
+    """The sweep point of a case from its labels: {axis: factor or value} (empty: nominal)."""
+    if "levels" in labels:
+        return dict(labels["levels"])
+    axis = labels.get("axis")
+    if axis is None:
+        return {}
+    return {axis: labels.get("factor") if labels.get("factor") is not None else labels.get("value")}
+
+
+def distance(a: Mapping[str, Any], b: Mapping[str, Any]) -> float:
+    """Sum over axes of |log f_a - log f_b| (missing: nominal, factor 1); other values: 0 or 1."""
+    total = 0.0
+    for key in set(a) | set(b):
+        x, y = a.get(key, 1.0), b.get(key, 1.0)
+        if isinstance(x, (int, float)) and isinstance(y, (int, float)) and x > 0 and y > 0 \
+                and not isinstance(x, bool) and not isinstance(y, bool):
+            total += abs(math.log(x) - math.log(y))
+        else:
+            total += 0.0 if x == y else 1.0
+    return total
+
+
+def _posture_key(posture: Mapping[str, float]) -> tuple:
+    return tuple(sorted((j, round(float(a), 9)) for j, a in posture.items()))
+
+
+class WarmStart:
+    """Solutions of the chain so far, by posture; answers :meth:`guess` for the next solve.
+
+    The worker tells it the sweep point of the case it runs (:meth:`at`); the
+    study runners call :meth:`guess` before and :meth:`solved` after each FE solve.
+    """
+
+    def __init__(self) -> None:
+        self._point: dict[str, Any] = {}
+        self._entries: dict[tuple, list] = {}   # posture key -> [(point, tendons, WarmGuess)]
+        self.used = 0
+
+    def at(self, point: Mapping[str, Any]) -> None:
+        self._point = dict(point)
+
+    def guess(self, model, posture: Mapping[str, float], tendon_forces: Mapping[str, float]) -> WarmGuess | None:
+        entries = self._entries.get(_posture_key(posture))
+        if not entries:
+            return None
+        tendons = frozenset(k for k, v in tendon_forces.items() if v)
+        near = min(entries, key=lambda e: distance(e[0], self._point))
+        same = [e for e in entries if e[1] == tendons and e[2].loaded is not None]
+        loaded = min(same, key=lambda e: distance(e[0], self._point))[2].loaded if same else None
+        if near[2].unloaded.shape != model.mesh.points.shape:
+            return None
+        self.used += 1
+        return WarmGuess(near[2].unloaded, loaded)
+
+    def solved(self, model, sol) -> None:
+        if not sol.converged:
+            return
+        tendons = frozenset(k for k, v in sol.tendon_forces.items() if v)
+        self._entries.setdefault(_posture_key(sol.posture), []).append(
+            (dict(self._point), tendons, warm_guess(model, sol)))
