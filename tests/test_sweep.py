@@ -235,19 +235,7 @@ def test_sigkill_then_resume_gives_every_case_once_with_identical_values(referen
     spec, reference = reference_run
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "cosim.cli", "sweep", spec, "-o", str(out), "--workers", "1"]
-    proc = subprocess.Popen(cmd, env=_cli_env(), cwd=ROOT, start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 60
-    try:
-        while time.monotonic() < deadline and proc.poll() is None:
-            if out.joinpath("cases").is_dir() and len(list(out.joinpath("cases").glob("*.json"))) >= 3:
-                break
-            time.sleep(0.05)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its pool workers, mid-run
-        proc.wait()
-    assert proc.returncode == -signal.SIGKILL, "the sweep finished before it could be killed"
+    _kill_after(cmd, out, 3)
     n_before = len(list(out.joinpath("cases").glob("*.json")))
     assert 3 <= n_before < 12
     again = subprocess.run(cmd + ["--resume"], env=_cli_env(), cwd=ROOT, capture_output=True, text=True,
@@ -259,6 +247,56 @@ def test_sigkill_then_resume_gives_every_case_once_with_identical_values(referen
     assert len(ids) == len(set(ids)) == 12
     assert sorted(os.listdir(out / "cases")) == sorted(f"{i}.json" for i in ids)
     assert _results(summary) == _results(reference)
+
+
+def _kill_after(cmd: list[str], out, n_records: int) -> None:
+    """Start the sweep CLI and SIGKILL it (with its pool workers) once ``n_records`` records exist."""
+    proc = subprocess.Popen(cmd, env=_cli_env(), cwd=ROOT, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if out.joinpath("cases").is_dir() and len(list(out.joinpath("cases").glob("*.json"))) >= n_records:
+                break
+            time.sleep(0.02)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the sweep finished before it could be killed"
+
+
+def test_warm_started_fe_sweep_killed_and_resumed_gives_the_uninterrupted_values(tmp_path):
+    """A resumed chain continues from the stored solutions of its finished cases, so even the
+    warm-started FE results are exactly those of an uninterrupted run."""
+    strain = os.path.join(CONFIGS, "validate_strain.yaml")
+    spec = _write(tmp_path, {
+        "bases": {"s": {"config": strain, "overrides": {
+            "study.write_fields": False, "fem.mesh.size_mm": 3,
+            "study.postures": [{"name": "p3", "posture_deg": {"mcp": 0, "pip": 45, "dip": 30}}]}}},
+        "axes": [{"path": "fem.regions.lateral_bands.modulus_MPa", "relative": True,
+                  "values": [0.6, 0.7, 0.8, 0.9, 1.1, 1.2, 1.3, 1.4]}],
+        "warm_start": True})
+    reference = run_sweep(spec, str(tmp_path / "ref"), workers=1, plots=False)
+    assert reference["n_failed"] == 0 and reference["warm_start"]["s"]["warm_cases"] == 8
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "cosim.cli", "sweep", spec, "-o", str(out), "--workers", "1"]
+    _kill_after(cmd, out, 3)
+    n_before = len(list(out.joinpath("cases").glob("*.json")))
+    assert 3 <= n_before < 9
+    again = subprocess.run(cmd + ["--resume"], env=_cli_env(), cwd=ROOT, capture_output=True, text=True,
+                           timeout=300)
+    assert again.returncode == 0, again.stderr
+    summary = json.loads(out.joinpath("summary.json").read_text())
+    assert summary["n_resumed"] == n_before and summary["n_run"] == 9 - n_before
+    assert len({c["id"] for c in summary["cases"]}) == 9
+    assert _results(summary) == _results(reference)
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        return
+    on_dask = run_sweep(spec, str(tmp_path / "dask"), executor="dask", workers=2, plots=False)
+    assert _results(on_dask) == _results(reference)   # same chains, same carriers, any executor
 
 
 def test_dask_local_cluster_matches_the_local_pool(reference_run, tmp_path):

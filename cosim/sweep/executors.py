@@ -51,12 +51,15 @@ def _single_threaded_children() -> Iterator[None]:
 Plan = list[tuple[list[Case], "int | None"]]
 
 
-def _drive(submit: Callable, first_done: Callable[[list], Iterable], plan: Plan,
-           warm_start: bool) -> Iterator[list[dict]]:
-    """Submit cases as their chains allow; yield ``[record]`` per finished case.
+def _drive(submit: Callable, first_done: Callable[[list], Iterable], plan: Plan, warm_start: bool,
+           restore: Callable[[str], "dict | None"] | None = None) -> Iterator[list[tuple]]:
+    """Submit cases as their chains allow; yield ``[(record, warm)]`` per finished case.
 
     ``submit(case, carrier) -> future`` of ``(record, carrier)``;
     ``first_done(futures)`` blocks until at least one is done and returns those.
+    ``warm`` is what the case added to the carrier (:meth:`WarmStart.export`), or
+    None. ``restore(case_id)`` returns that export for a case finished before a
+    resume (it is not run again, its solutions go into the carrier), else None.
     """
     children: dict[int, list[int]] = {}
     for i, (_, parent) in enumerate(plan):
@@ -64,26 +67,32 @@ def _drive(submit: Callable, first_done: Callable[[list], Iterable], plan: Plan,
             children.setdefault(parent, []).append(i)
     pending: dict = {}
 
-    def start(chain: int, position: int, carrier) -> None:
-        pending[submit(plan[chain][0][position], carrier)] = (chain, position)
+    def advance(chain: int, position: int, carrier) -> None:
+        cases = plan[chain][0]
+        while position < len(cases):
+            done = restore(cases[position].id) if restore is not None else None
+            if done is None:
+                pending[submit(cases[position], carrier)] = (chain, position)
+                return
+            if carrier is not None:
+                carrier.restore(done, cases[position].id)
+            position += 1
+        for child in children.get(chain, ()):  # each axis chain gets its own copy
+            advance(child, 0, copy.deepcopy(carrier))
 
     for i, (_, parent) in enumerate(plan):
         if parent is None:
-            start(i, 0, WarmStart() if warm_start else None)
+            advance(i, 0, WarmStart() if warm_start else None)
     while pending:
         for fut in list(first_done(list(pending))):
             chain, position = pending.pop(fut)
             record, carrier = fut.result()
-            yield [record]
-            if position + 1 < len(plan[chain][0]):
-                start(chain, position + 1, carrier)
-            else:
-                for child in children.get(chain, ()):  # each axis chain gets its own copy
-                    start(child, 0, copy.deepcopy(carrier))
+            yield [(record, carrier.export(record["id"]) if carrier is not None else None)]
+            advance(chain, position + 1, carrier)
 
 
-def run_local(plan: Plan, *, workers: int, warm_start: bool,
-              scheduler: str | None = None) -> Iterator[list[dict]]:
+def run_local(plan: Plan, *, workers: int, warm_start: bool, scheduler: str | None = None,
+              restore: Callable[[str], "dict | None"] | None = None) -> Iterator[list[tuple]]:
     """A local process pool (fresh interpreters, so workers share no state with the parent)."""
     if scheduler:
         raise ConfigError(ConfigProblem("--scheduler", scheduler, "only the dask executor takes a scheduler",
@@ -98,14 +107,14 @@ def run_local(plan: Plan, *, workers: int, warm_start: bool,
 
         try:
             yield from _drive(submit, lambda fs: cf.wait(fs, return_when=cf.FIRST_COMPLETED).done,
-                              plan, warm_start)
+                              plan, warm_start, restore)
         finally:
             for fut in futures:
                 fut.cancel()
 
 
-def run_dask(plan: Plan, *, workers: int, warm_start: bool,
-             scheduler: str | None = None) -> Iterator[list[dict]]:
+def run_dask(plan: Plan, *, workers: int, warm_start: bool, scheduler: str | None = None,
+             restore: Callable[[str], "dict | None"] | None = None) -> Iterator[list[tuple]]:
     """Dask distributed: an existing scheduler (``scheduler`` address) or a LocalCluster of ``workers``."""
     try:
         from dask.distributed import Client, LocalCluster, wait
@@ -121,17 +130,18 @@ def run_dask(plan: Plan, *, workers: int, warm_start: bool,
         client = Client(scheduler or cluster)
         try:
             yield from _drive(lambda case, carrier: client.submit(run_step, case, carrier, pure=False),
-                              lambda fs: wait(fs, return_when="FIRST_COMPLETED").done, plan, warm_start)
+                              lambda fs: wait(fs, return_when="FIRST_COMPLETED").done, plan, warm_start,
+                              restore)
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
 
 
-EXECUTORS: dict[str, Callable[..., Iterator[list[dict]]]] = {"local": run_local, "dask": run_dask}
+EXECUTORS: dict[str, Callable[..., Iterator[list[tuple]]]] = {"local": run_local, "dask": run_dask}
 
 
-def executor_for(name: str) -> Callable[..., Iterator[list[dict]]]:
+def executor_for(name: str) -> Callable[..., Iterator[list[tuple]]]:
     if name not in EXECUTORS:
         close = difflib.get_close_matches(name, EXECUTORS, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""

@@ -57,9 +57,16 @@ def run_sweep(spec_path: str, out_dir: str, *, executor: str = "local", workers:
              executor, workers)
     progress = Progress(len(cases), stream if stream is not None else sys.stderr, skipped=len(finished))
     start = time.perf_counter()
-    for records in run(plan(todo, spec.warm_start), workers=workers, warm_start=spec.warm_start,
-                       scheduler=scheduler):
-        for record in records:
+    if spec.warm_start:  # the whole plan: finished cases put their stored solutions into the warm starts
+        tasks = plan(cases, True)
+        restore = lambda cid: (store.get_warm(cid) or {"meta": "[]"}) if cid in finished else None  # noqa: E731
+    else:
+        tasks, restore = plan(todo, False), None
+    for results in run(tasks, workers=workers, warm_start=spec.warm_start, scheduler=scheduler, restore=restore):
+        records = [record for record, _ in results]
+        for record, warm in results:
+            if warm is not None:  # before the record: a stored record implies its solutions
+                store.put_warm(record["id"], warm)
             store.put(record)
             if record["status"] != "ok":
                 log.warning("case %s %s: %s", record["id"], record["status"], record["reason"])

@@ -2,13 +2,19 @@
 
 A record appears under ``OUT/cases/<id>.json`` complete or not at all (write
 to a temporary name, then rename), so a sweep killed at any moment leaves
-only whole records; ``--resume`` skips the ids recorded as ``ok``.
+only whole records; ``--resume`` skips the ids recorded as ``ok``. A
+warm-started sweep also keeps each case's FE solutions (``<id>.warm.npz``,
+written before the record), from which a resume rebuilds the warm starts of
+the chains it continues.
 """
 from __future__ import annotations
 
 import json
 import logging
 import os
+import tempfile
+
+import numpy as np
 
 from ..results import write_json
 
@@ -32,6 +38,19 @@ class CaseStore:
 
     def put(self, record: dict) -> None:
         write_json(self._path(record["id"]), record)
+
+    def put_warm(self, case_id: str, arrays: dict) -> None:
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=self.folder)
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)
+        os.replace(tmp, os.path.join(self.folder, f"{case_id}.warm.npz"))
+
+    def get_warm(self, case_id: str) -> dict | None:
+        try:
+            with np.load(os.path.join(self.folder, f"{case_id}.warm.npz"), allow_pickle=False) as data:
+                return {k: data[k] for k in data.files}
+        except (FileNotFoundError, ValueError, OSError):
+            return None
 
     def get(self, case_id: str) -> dict | None:
         try:

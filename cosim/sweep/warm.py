@@ -16,8 +16,11 @@ of the modulus, not of a jump between branches.
 """
 from __future__ import annotations
 
+import json
 import math
 from typing import Any, Mapping
+
+import numpy as np
 
 from fem.solve import WarmGuess, warm_guess
 
@@ -54,17 +57,20 @@ def _posture_key(posture: Mapping[str, float]) -> tuple:
 class WarmStart:
     """Solutions of the chain so far, by posture; answers :meth:`guess` for the next solve.
 
-    The worker tells it the sweep point of the case it runs (:meth:`at`); the
-    study runners call :meth:`guess` before and :meth:`solved` after each FE solve.
+    The worker tells it the case it runs (:meth:`at`); the study runners call
+    :meth:`guess` before and :meth:`solved` after each FE solve. :meth:`export`
+    and :meth:`restore` move one case's solutions through the result store, so a
+    resumed sweep rebuilds the carrier of its unfinished chains exactly.
     """
 
     def __init__(self) -> None:
         self._point: dict[str, Any] = {}
-        self._entries: dict[tuple, list] = {}   # posture key -> [(point, tendons, WarmGuess)]
+        self._case: str | None = None
+        self._entries: dict[tuple, list] = {}   # posture key -> [(point, tendons, WarmGuess, case id)]
         self.used = 0
 
-    def at(self, point: Mapping[str, Any]) -> None:
-        self._point = dict(point)
+    def at(self, point: Mapping[str, Any], case_id: str | None = None) -> None:
+        self._point, self._case = dict(point), case_id
 
     def guess(self, model, posture: Mapping[str, float], tendon_forces: Mapping[str, float]) -> WarmGuess | None:
         entries = self._entries.get(_posture_key(posture))
@@ -84,4 +90,26 @@ class WarmStart:
             return
         tendons = frozenset(k for k, v in sol.tendon_forces.items() if v)
         self._entries.setdefault(_posture_key(sol.posture), []).append(
-            (dict(self._point), tendons, warm_guess(model, sol)))
+            (dict(self._point), tendons, warm_guess(model, sol), self._case))
+
+    def export(self, case_id: str) -> dict[str, np.ndarray]:
+        """The solutions case ``case_id`` added, as named arrays (``meta``: JSON of their keys)."""
+        meta, arrays = [], {}
+        for key, entries in self._entries.items():
+            for point, tendons, guess, case in entries:
+                if case != case_id:
+                    continue
+                i = len(meta)
+                arrays[f"unloaded_{i}"] = guess.unloaded
+                if guess.loaded is not None:
+                    arrays[f"loaded_{i}"] = guess.loaded
+                meta.append({"posture": [list(k) for k in key], "point": point, "tendons": sorted(tendons)})
+        return {"meta": np.array(json.dumps(meta)), **arrays}
+
+    def restore(self, arrays: Mapping[str, np.ndarray], case_id: str | None = None) -> None:
+        """Add the solutions :meth:`export` wrote for a case finished before a resume."""
+        for i, m in enumerate(json.loads(str(arrays["meta"]))):
+            key = tuple((j, a) for j, a in m["posture"])
+            loaded = arrays.get(f"loaded_{i}")
+            guess = WarmGuess(np.asarray(arrays[f"unloaded_{i}"]), None if loaded is None else np.asarray(loaded))
+            self._entries.setdefault(key, []).append((m["point"], frozenset(m["tendons"]), guess, case_id))

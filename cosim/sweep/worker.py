@@ -52,7 +52,7 @@ def run_case(case: Case, warm: WarmStart | None = None) -> dict:
         accepts = inspect.signature(run).parameters
         extra = {"plots": False} if "plots" in accepts else {}  # the scratch folder is discarded
         if warm is not None and "warm_start" in accepts:
-            warm.at(point_of(case.labels))
+            warm.at(point_of(case.labels), case.id)
             used = warm.used
             extra["warm_start"] = warm
         with tempfile.TemporaryDirectory(prefix="cosim-case-") as scratch:
