@@ -234,29 +234,21 @@ def _cli_env() -> dict:
 def test_sigkill_then_resume_gives_every_case_once_with_identical_values(reference_run, tmp_path):
     spec, reference = reference_run
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "cosim.cli", "sweep", spec, "-o", str(out), "--workers", "1"]
-    _kill_after(cmd, out, 3)
-    n_before = len(list(out.joinpath("cases").glob("*.json")))
-    assert 3 <= n_before < 12
-    again = subprocess.run(cmd + ["--resume"], env=_cli_env(), cwd=ROOT, capture_output=True, text=True,
-                           timeout=120)
-    assert again.returncode == 0, again.stderr
-    summary = json.loads(out.joinpath("summary.json").read_text())
-    assert summary["n_resumed"] == n_before and summary["n_run"] == 12 - n_before
-    ids = [c["id"] for c in summary["cases"]]
-    assert len(ids) == len(set(ids)) == 12
-    assert sorted(os.listdir(out / "cases")) == sorted(f"{i}.json" for i in ids)
+    summary = _kill_and_resume(spec, out, 12)
+    assert sorted(os.listdir(out / "cases")) == sorted(f"{c['id']}.json" for c in summary["cases"])
     assert _results(summary) == _results(reference)
 
 
-def _kill_after(cmd: list[str], out, n_records: int) -> None:
-    """Start the sweep CLI and SIGKILL it (with its pool workers) once ``n_records`` records exist."""
+def _kill_and_resume(spec: str, out, n_cases: int) -> dict:
+    """Run the sweep CLI, SIGKILL it (with its pool workers) once 3 records exist, resume it;
+    check every case is there once and the counts add up; return the summary."""
+    cmd = [sys.executable, "-m", "cosim.cli", "sweep", spec, "-o", str(out), "--workers", "1"]
     proc = subprocess.Popen(cmd, env=_cli_env(), cwd=ROOT, start_new_session=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 120
     try:
         while time.monotonic() < deadline and proc.poll() is None:
-            if out.joinpath("cases").is_dir() and len(list(out.joinpath("cases").glob("*.json"))) >= n_records:
+            if out.joinpath("cases").is_dir() and len(list(out.joinpath("cases").glob("*.json"))) >= 3:
                 break
             time.sleep(0.02)
     finally:
@@ -264,6 +256,16 @@ def _kill_after(cmd: list[str], out, n_records: int) -> None:
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
     assert proc.returncode == -signal.SIGKILL, "the sweep finished before it could be killed"
+    n_before = len(list(out.joinpath("cases").glob("*.json")))
+    assert 3 <= n_before < n_cases
+    again = subprocess.run(cmd + ["--resume"], env=_cli_env(), cwd=ROOT, capture_output=True, text=True,
+                           timeout=300)
+    assert again.returncode == 0, again.stderr
+    summary = json.loads(out.joinpath("summary.json").read_text())
+    assert summary["n_resumed"] == n_before and summary["n_run"] == n_cases - n_before
+    ids = [c["id"] for c in summary["cases"]]
+    assert len(ids) == len(set(ids)) == n_cases
+    return summary
 
 
 def test_warm_started_fe_sweep_killed_and_resumed_gives_the_uninterrupted_values(tmp_path):
@@ -279,17 +281,7 @@ def test_warm_started_fe_sweep_killed_and_resumed_gives_the_uninterrupted_values
         "warm_start": True})
     reference = run_sweep(spec, str(tmp_path / "ref"), workers=1, plots=False)
     assert reference["n_failed"] == 0 and reference["warm_start"]["s"]["warm_cases"] == 8
-    out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "cosim.cli", "sweep", spec, "-o", str(out), "--workers", "1"]
-    _kill_after(cmd, out, 3)
-    n_before = len(list(out.joinpath("cases").glob("*.json")))
-    assert 3 <= n_before < 9
-    again = subprocess.run(cmd + ["--resume"], env=_cli_env(), cwd=ROOT, capture_output=True, text=True,
-                           timeout=300)
-    assert again.returncode == 0, again.stderr
-    summary = json.loads(out.joinpath("summary.json").read_text())
-    assert summary["n_resumed"] == n_before and summary["n_run"] == 9 - n_before
-    assert len({c["id"] for c in summary["cases"]}) == 9
+    summary = _kill_and_resume(spec, tmp_path / "out", 9)
     assert _results(summary) == _results(reference)
     try:
         import dask.distributed  # noqa: F401
