@@ -16,7 +16,13 @@ anatomy:
   metacarpal:
     length_mm: 68.0        # assumed: typical adult second metacarpal; fixes only the MCP position
     radius_mm: 10.0        # fixed body, inertia unused
-    bone_radius_mm: 5.0
+    # The FE contact capsule of the metacarpal stands for its head, over which the apparatus
+    # lies (the shaft under the tendon ends is not in contact). 7.5 mm so that the EDC crosses
+    # the MCP at the moment arm of the shared multibody path (EDC wrap radius 8 mm, path 8.3 mm
+    # dorsal; 7.5 + 0.3 gap + half the 0.8 mm band = 8.2 mm); at 5.0 mm (the shaft) the FE arm
+    # was 5.2 mm, the FE MCP moments of all four muscles about 0.6 of the paths', and every
+    # cosimulated fingertip force too small (EDC 0.29 N, 38 % error; now 0.41 N, 12 %).
+    bone_radius_mm: 7.5
   proximal:
     length_mm: 43.6
     radius_mm: 10.1
@@ -209,14 +215,18 @@ mbd:
 fem:
   mesh: {size_mm: 1.5, layers: 1}
   # Hood: the sagittal bands wrap round the metacarpal head to the volar plate (Garcia-Elias
-  # et al. 1991), so the hood reaches to within about 0.6 mm of arc of the volar midline
-  # (pi (5.0 + 0.3) mm = 16.65 mm); the interosseus (FPI) and lumbrical (LUM) join it on its
+  # et al. 1991), so the hood reaches to within about 1 mm of arc of the volar midline
+  # (pi (7.5 + 0.3) mm = 24.5 mm); the interosseus (FPI) and lumbrical (LUM) join it on its
   # volar-lateral part, volar to the MCP axis (the intrinsics flex the MCP; An et al. 1983).
-  # At 13 / 10.5 mm (the old values) the intrinsic tendons lay 2.1 mm volar to the MCP axis
-  # and made the FE MCP moment of FPI/LUM extension; at 16 / 14.5 mm they lie 4.6 mm volar.
-  # Tuned within the anatomy (one value for every muscle): the fingertip forces of FPI and
-  # LUM grow with this offset, as Qiu and Kamper 2014 found for the intrinsics' positions.
-  geometry: {hood_half_width_mm: 16.0, intrinsic_offset_mm: 14.5}
+  # Arcs on the 7.8 mm head: 172 and 162 deg from the dorsal midline (the earlier 16 / 14.5 mm
+  # on the 5.3 mm head: 173 and 157 deg); the intrinsic tendons lie 7.4 mm volar to the MCP
+  # axis (their multibody paths 6-9.5 mm). Measured alternatives (validate_fingertip errors
+  # EDC/EI/FPI/LUM): 21.5 / 19.5 mm on a 7.0 mm head 11.8/5.7/33.7/58.5 %; lateral bands at
+  # 4.5 mm 17.9/1.7/23.5/52.5 % but terminal-slip strains of 0.11-0.40 %, below the study's. At 13 / 10.5 mm on the 5.3 mm head
+  # the intrinsics lay 2.1 mm volar and made the FE MCP moment of FPI/LUM extension. Tuned
+  # within the anatomy (one value for every muscle): the fingertip forces of FPI and LUM grow
+  # with this offset, as Qiu and Kamper 2014 found for the intrinsics' positions.
+  geometry: {hood_half_width_mm: 23.5, intrinsic_offset_mm: 22.0}
   # Regions: tangent moduli of Table 1 of the reference study (Qian et al. 2014).
   # Poisson ratio 0.3 and thicknesses are assumed (the study's shell thicknesses are not
   # given; extensor apparatus bands are of the order of 0.5-1 mm thick).

@@ -76,6 +76,10 @@ def _cross_checks(cfg: Config):
     for muscle in getattr(study, "fe_tendons", {}):
         if muscle not in muscles:
             yield (f"study.fe_tendons.{muscle}", muscle, "no such muscle", ", ".join(muscles))
+    if cfg.fem is not None:  # a pattern the mesh cannot be built from fails here, before any solve
+        from meshes.apparatus import geometry_problems
+        for problem in geometry_problems(anat, cfg.fem.geometry):
+            yield ("fem.geometry", ConfigProblem.MISSING, problem, "a pattern the mesh can be built from (docs/config_reference.md)")
     if (hasattr(study, "tendon_forces") or hasattr(study, "fe_tendons")) and cfg.fem is None:
         yield ("fem", None, "this study needs the fem section (extend configs/finger.yaml)", "section FemConfig")
     if hasattr(study, "initial_posture"):

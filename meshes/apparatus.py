@@ -54,6 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.errors import ConfigError, ConfigProblem
 from fem.config import REGIONS
 
 __all__ = ["ApparatusMesh", "build_apparatus_mesh", "write_pattern_msh", "pattern_polygons",
@@ -192,7 +193,8 @@ def pattern_polygons(anatomy, geometry) -> dict[str, list[np.ndarray]]:
                       _rect(lm["hood_start"], lm["mcp"], H - SAGITTAL_ANCHOR, H)]}
 
 
-def _check_geometry(anatomy, geometry) -> None:
+def geometry_problems(anatomy, geometry) -> list[str]:
+    """What is wrong with a pattern geometry on this anatomy (empty: nothing); checked at config load."""
     g, lm = geometry, landmarks(anatomy, geometry)
     rules = [(lm["edc_end"] < lm["hood_start"], "edc_start must exceed hood_proximal"),
              (lm["intrinsic_end"] < lm["hood_start"], "intrinsic_start must exceed hood_proximal"),
@@ -204,8 +206,24 @@ def _check_geometry(anatomy, geometry) -> None:
              (g.lateral_band_offset + g.lateral_band_width / 2 <= g.hood_half_width,
               "lateral bands must leave within the hood")]
     bad = [msg for ok, msg in rules if not ok]
+    if not bad:  # every region's outline (sampled along its edges) within pi * rho of the midline
+        for polys in pattern_polygons(anatomy, geometry).values():
+            for poly in polys:
+                t = np.linspace(0.0, 1.0, 21)[:-1, None]
+                pts = np.vstack([a + t * (b - a) for a, b in zip(poly, np.roll(poly, -1, axis=0))])
+                rho = bone_surface_radius(anatomy, pts[:, 0])[0] + g.gap
+                if np.any(np.abs(pts[:, 1]) >= np.pi * rho):
+                    return [_PAST_MIDLINE]
+    return bad
+
+
+_PAST_MIDLINE = "the pattern wraps past the volar midline (|s| >= pi * rho)"
+
+
+def _check_geometry(anatomy, geometry) -> None:
+    bad = geometry_problems(anatomy, geometry)
     if bad:
-        raise ValueError("fem.geometry: " + "; ".join(bad))
+        raise ConfigError(ConfigProblem("fem.geometry", ConfigProblem.MISSING, "; ".join(bad)))
 
 
 # -- 2D mesh (gmsh) -----------------------------------------------------------------------
@@ -349,7 +367,7 @@ def _wrap(anatomy, gap, pattern, thickness, layers):
     rho = r + gap
     phi = s / rho
     if np.abs(phi).max() >= np.pi:
-        raise ValueError("fem.geometry: the pattern wraps past the volar midline (|s| >= pi * rho)")
+        raise ConfigError(ConfigProblem("fem.geometry", ConfigProblem.MISSING, _PAST_MIDLINE))
     inner = np.column_stack([x, rho * np.sin(phi), rho * np.cos(phi)])
     normal = np.column_stack([-dr, np.sin(phi), np.cos(phi)]) / np.sqrt(1 + dr ** 2)[:, None]
     return np.vstack([inner + (k / layers) * thickness[:, None] * normal for k in range(layers + 1)])
@@ -409,7 +427,8 @@ def _node_sets(pattern2, quads, region, anatomy, geometry, size, layers):
         sets[name] = np.array([int(np.argmin(np.hypot(x - x0, s)))])
     for name, idx in sets.items():
         if len(idx) == 0:
-            raise ValueError(f"node set {name!r} is empty for this geometry and mesh size")
+            raise ConfigError(ConfigProblem("fem.geometry", ConfigProblem.MISSING, f"node set {name!r} is "
+                                            "empty for this geometry and mesh size (fem.mesh.size_mm)"))
     return sets
 
 

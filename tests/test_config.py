@@ -78,6 +78,9 @@ ERRORS = [
     Expected("study.cases[0].muscles.EDC={excitation: 0.1, target_force_fraction: 0.1}",
              "study.cases[0].muscles.EDC", "exactly one"),
     Expected("anatomy.pip.upper_deg=-20", "anatomy.pip.upper_deg", "greater than lower_deg"),
+    # a pattern the mesh cannot be built from fails at load, not as a traceback from the mesher
+    Expected("fem.geometry.intrinsic_offset_mm=23.5", "fem.geometry", "FPI/LUM must join within the hood"),
+    Expected("fem.geometry.hood_half_width_mm=26", "fem.geometry", "wraps past the volar midline"),
 ]
 
 

@@ -10,7 +10,7 @@ import pytest
 import skfem
 
 from fem.config import REGIONS, SPRING_GROUPS
-from meshes.apparatus import (BLEND, SAGITTAL_ANCHOR, ApparatusMesh, bone_surface_radius, build_apparatus_mesh, landmarks,
+from meshes.apparatus import (BLEND, SAGITTAL_ANCHOR, _blend_length, ApparatusMesh, bone_surface_radius, build_apparatus_mesh, landmarks,
                               pattern_polygons, write_pattern_msh)
 
 COARSE = 0.003
@@ -183,8 +183,11 @@ def test_inner_surface_lies_on_the_bones_and_outer_at_the_thickness(any_mesh, is
     assert np.allclose(radius, bone_surface_radius(anatomy, x)[0] + g.gap, rtol=1e-12, atol=0)
     lm = landmarks(anatomy, g)
     starts = [-np.inf, lm["mcp"], lm["pip"], lm["dip"], np.inf]  # blends run distally (thinner bones)
-    for k, name in enumerate(("metacarpal", "proximal", "middle", "distal")):
-        far = (x >= starts[k] + 2 * BLEND) & (x <= starts[k + 1])
+    names = ("metacarpal", "proximal", "middle", "distal")
+    for k, name in enumerate(names):
+        blend = _blend_length(anatomy.segment(names[k - 1]).bone_radius, anatomy.segment(name).bone_radius) if k else 0
+        assert k == 0 or blend >= 2 * BLEND
+        far = (x >= starts[k] + blend) & (x <= starts[k + 1])
         assert far.any() or name == "distal", name  # the terminal slip ends within the DIP blend
         assert np.allclose(radius[far], anatomy.segment(name).bone_radius + g.gap, rtol=1e-12), name
     # no inner node inside a bone modelled as a capsule (cylinder with hemispherical ends)
@@ -222,7 +225,7 @@ def test_bad_geometry_is_a_value_error(iso_config):
     with pytest.raises(ValueError, match="edc_start"):
         build_apparatus_mesh(iso_config.anatomy, with_geometry(fem, edc_start=0.004))
     with pytest.raises(ValueError, match="volar midline"):
-        build_apparatus_mesh(iso_config.anatomy, with_geometry(fem, hood_half_width=0.02))
+        build_apparatus_mesh(iso_config.anatomy, with_geometry(fem, hood_half_width=0.026))  # > pi (7.5 + 0.3) mm
     # a hood reaching past the middle third of the proximal phalanx leaves no lateral band there
     # (narrow enough not to wrap past the volar midline of the thinner proximal phalanx)
     narrow = with_geometry(fem, hood_distal=0.030, hood_half_width=0.012, intrinsic_offset=0.0105)
