@@ -91,8 +91,8 @@ class WarmGuess:
     displacements: pushed forward with the target posture's frames they are
     exactly the neighbour's equilibrium, so a sweep over a material value can
     start each solve there. ``loaded`` (optional) is the neighbour's loaded
-    state under the same tendons: the force ramp starts from it when its energy
-    is lower than the unloaded state's.
+    state under the same tendons: the force ramp's step to the full load starts
+    from it when its energy is lower than the ramp's own predictor's.
     """
 
     unloaded: np.ndarray
@@ -291,19 +291,21 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     angles, then the tendon forces. ``unloaded``: an earlier solution at the same
     posture whose posture ramp converged; its unloaded state is reused and only the
     force ramp runs (the path from rest is the same, so is the result). ``warm``: a
-    neighbour's solution at this posture (:func:`warm_guess`, e.g. another modulus):
-    the posture ramp goes to it in one step (halved if Newton fails from there) and
-    the force ramp may start from its loaded state; the equilibrium reached is the
-    one next to the neighbour's, to solver tolerance.
+    neighbour's solution at this posture (:func:`warm_guess`, e.g. another modulus; it
+    replaces ``u0``): the posture ramp goes to it in one step (halved if Newton fails
+    from there), and the step of the force ramp to the full load starts from its loaded
+    state when that has the lower energy; the equilibrium reached is the one next to the
+    neighbour's, to solver tolerance.
     """
+    shape = model.mesh.points.shape
+    if warm is not None and (warm.unloaded.shape != shape or (warm.loaded is not None and warm.loaded.shape != shape)):
+        raise ValueError("the warm guess is of another mesh")
     if unloaded is not None:
         if unloaded.posture != dict(posture) or unloaded.u_unloaded is None:
             raise ValueError("the reused unloaded state is of another posture")
         return _force_ramp(model, dict(posture), tendon_forces, np.array(unloaded.u_unloaded, float),
                            OrderedSolver(), reused=True,
                            end_guess=warm.loaded if warm is not None else None)
-    if warm is not None and warm.unloaded.shape != model.mesh.points.shape:
-        raise ValueError("the warm guess is of another mesh")
     if warm is not None:  # a deviation at rest is a displacement (the frames are the identity there)
         u0 = np.zeros(model.ndofs)
         u0[model.dofs] = warm.unloaded

@@ -141,6 +141,27 @@ def test_warm_start_plan_is_a_tree_per_posture_from_the_nominal_case():
     assert plan(cases, warm_start=False) == [([c], None) for c in cases]
 
 
+def test_warm_start_plan_orders_absolute_levels_outward_from_the_base_value(tmp_path):
+    spec = load_spec(_write(tmp_path, {"base": ISO, "axes": [{"path": "study.duration_s", "values": [0.05, 0.15, 0.5]}]}))
+    nominal = yaml.safe_load(open(ISO))["study"]["duration_s"]
+    chains = plan(expand(spec), warm_start=True)
+    branch = next(chain for chain, parent in chains if parent is not None)
+    values = [c.labels["value"] for c in branch if c.labels["split"] == "EDC"]
+    assert all(c.labels["nominal"] == nominal for c in branch)
+    assert values == sorted(values, key=lambda v: abs(math.log(v / nominal)))
+
+
+def test_resume_reruns_a_finished_case_whose_stored_solutions_are_lost(tmp_path):
+    spec = _write(tmp_path, {"base": ISO, "report": REPORT, "warm_start": True,
+                             "axes": [{"path": EDC_F0, "relative": True, "values": [0.5, 1.5]}]})
+    first = run_sweep(spec, str(tmp_path / "out"), workers=1, plots=False)
+    lost = first["cases"][5]["id"]
+    os.unlink(tmp_path / "out" / "cases" / f"{lost}.warm.npz")
+    again = run_sweep(spec, str(tmp_path / "out"), workers=1, plots=False, resume=True)
+    assert again["n_run"] == 1 and again["n_resumed"] == 11
+    assert _results(again) == _results(first)
+
+
 def test_warm_start_distance_is_in_log_factors():
     assert distance({"a": 1.1}, {}) == pytest.approx(math.log(1.1))
     assert distance({"a": 0.5}, {"a": 2.0}) == pytest.approx(math.log(4.0))

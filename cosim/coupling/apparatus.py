@@ -52,7 +52,7 @@ class ApparatusStats:
 
 
 class FeApparatus:
-    """The FE extensor apparatus as a coupling partner (one solve from rest per evaluation).
+    """The FE extensor apparatus as a coupling partner (one FE solve per evaluation).
 
     Each evaluation solves the posture ramp and then the force ramp
     (:func:`fem.solve.solve_posture`); the moments of the unloaded state at the

@@ -98,6 +98,7 @@ def run(cfg, out_dir: str, progress=None, apparatus=None, warm_start=None, plots
     scheme = make_scheme(study.coupling)
     records, log_rows = [], []
     for i, case in enumerate(study.cases):
+        solved_before = len(apparatus.stats.records) if isinstance(apparatus, FeApparatus) else 0
         res = cosimulate_isometric(model, data, apparatus, scheme, study.posture, case.muscles,
                                    represented=study.fe_tendons, duration=study.duration,
                                    subtract_baseline=study.subtract_baseline,
@@ -105,8 +106,12 @@ def run(cfg, out_dir: str, progress=None, apparatus=None, warm_start=None, plots
                                    moment_scale=study.coupling.moment_scale,
                                    force_scale=study.coupling.force_scale, name=case.name)
         rec = case_record(res, published)
-        if isinstance(apparatus, FeApparatus) and apparatus.stats.records:
-            rec["fe"] = apparatus.stats.records[-1]
+        if isinstance(apparatus, FeApparatus) and len(apparatus.stats.records) > solved_before:
+            mine = apparatus.stats.records[solved_before:]   # every FE solve of this case's coupling
+            rec["fe"] = {**mine[-1], "solves": len(mine),
+                         "newton_iterations": sum(r["newton_iterations"] for r in mine),
+                         "wall_time_s": sum(r["wall_time_s"] for r in mine),
+                         "warm_start": any(r.get("warm_start") for r in mine)}
         records.append(rec)
         log_rows += [{"case": case.name, **row} for row in res.log]
         write_json(os.path.join(out_dir, "cases", f"{case.name}.json"), rec)

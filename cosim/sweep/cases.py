@@ -74,8 +74,13 @@ def _points(spec: SweepSpec, raw: dict) -> list[tuple[dict, dict]]:
     for axis, lv in zip(spec.axes, levels):
         for value, factor in lv:
             if not _is_nominal(axis, raw, value, factor):
-                out.append(({axis.path: value}, {"axis": axis.label, "path": axis.path, "value": value,
-                                                 "factor": factor}))
+                labels = {"axis": axis.label, "path": axis.path, "value": value, "factor": factor}
+                if factor is None:  # an absolute level: its distance from nominal (cosim.sweep.warm)
+                    try:
+                        labels["nominal"] = base_value(raw, axis.path)
+                    except KeyError:
+                        pass
+                out.append(({axis.path: value}, labels))
     return out
 
 
@@ -125,7 +130,7 @@ def plan(cases: list[Case], warm_start: bool) -> list[tuple[list[Case], int | No
 
     Without warm starts every case is its own chain. With them, each family of
     cases at one FE posture (:func:`_family`) is a tree: its nominal cases first
-    (a cold solve), then one chain per axis seeded by the nominal chain, its
+    (the first of them solved from rest), then one chain per axis seeded by the nominal chain, its
     levels ordered outward from nominal (1.1, 0.9, 1.2, 0.8, ...) so that each
     level starts from the solution of the level next to it
     (:class:`cosim.sweep.warm.WarmStart` picks the nearest). The chains of a

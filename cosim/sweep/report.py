@@ -162,9 +162,10 @@ def _influence(swept: list[dict], nominal: dict[str, dict]) -> dict[str, dict]:
 def warm_start_saving(records: list[dict]) -> dict:
     """Per base: Newton iterations and wall time of the cold and the warm-started cases.
 
-    In a warm-started sweep the cold cases are the nominal ones (one solve from
-    rest per posture family, :func:`cosim.sweep.cases.plan`), the others start from
-    a neighbour; ``saving`` is 1 - warm/cold mean Newton iterations.
+    In a warm-started sweep the cold cases are the first nominal case of each
+    posture family (solved from rest, :func:`cosim.sweep.cases.plan`); every other
+    case starts from a neighbour (the other nominal cases of a family too: another
+    muscle, a repeated posture). ``saving`` is 1 - warm/cold mean Newton iterations.
     """
     out: dict[str, dict] = {}
     for base in sorted({r.get("base") for r in records if r.get("base")}):

@@ -49,6 +49,12 @@ def run_sweep(spec_path: str, out_dir: str, *, executor: str = "local", workers:
         raise ConfigError(ConfigProblem("--output", out_dir, f"already holds {len(present)} case records of "
                                         "this sweep", "--resume to continue, or a new folder"))
     finished = store.finished() & ids if resume else set()
+    if spec.warm_start and finished:  # a finished case whose solutions are lost runs again (its chain needs them)
+        stored = {cid: w for cid in finished if (w := store.get_warm(cid)) is not None}
+        if len(stored) < len(finished):
+            log.warning("%d finished cases have no stored FE solutions (.warm.npz); they run again",
+                        len(finished) - len(stored))
+        finished = set(stored)
     todo = [c for c in cases if c.id not in finished]
     write_json(os.path.join(out_dir, "sweep.json"),
                {"spec": os.path.abspath(spec_path), "n_cases": len(cases),
@@ -59,7 +65,7 @@ def run_sweep(spec_path: str, out_dir: str, *, executor: str = "local", workers:
     start = time.perf_counter()
     if spec.warm_start:  # the whole plan: finished cases put their stored solutions into the warm starts
         tasks = plan(cases, True)
-        restore = lambda cid: (store.get_warm(cid) or {"meta": "[]"}) if cid in finished else None  # noqa: E731
+        restore = stored.get if finished else None
     else:
         tasks, restore = plan(todo, False), None
     for results in run(tasks, workers=workers, warm_start=spec.warm_start, scheduler=scheduler, restore=restore):

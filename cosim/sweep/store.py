@@ -49,7 +49,7 @@ class CaseStore:
         try:
             with np.load(os.path.join(self.folder, f"{case_id}.warm.npz"), allow_pickle=False) as data:
                 return {k: data[k] for k in data.files}
-        except (FileNotFoundError, ValueError, OSError):
+        except Exception:  # noqa: BLE001 - missing, truncated or not an npz: the case runs again
             return None
 
     def get(self, case_id: str) -> dict | None:

@@ -16,6 +16,7 @@ of the modulus, not of a jump between branches.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from typing import Any, Mapping
@@ -27,27 +28,48 @@ from fem.solve import WarmGuess, warm_guess
 __all__ = ["WarmStart", "point_of", "distance"]
 
 
+def _number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
 def point_of(labels: Mapping[str, Any]) -> dict[str, Any]:
-    """The sweep point of a case from its labels: {axis: factor or value} (empty: nominal)."""
+    """The sweep point of a case from its labels: {axis: factor of the nominal value} (empty: nominal).
+
+    An absolute level becomes the factor value / nominal when both are positive numbers
+    (the labels carry the base config's value as ``nominal``), so every axis is measured
+    from its nominal value; other levels stay as they are (compared as equal or not).
+    """
     if "levels" in labels:
         return dict(labels["levels"])
     axis = labels.get("axis")
     if axis is None:
         return {}
-    return {axis: labels.get("factor") if labels.get("factor") is not None else labels.get("value")}
+    if labels.get("factor") is not None:
+        return {axis: labels["factor"]}
+    value, nominal = labels.get("value"), labels.get("nominal")
+    if _number(value) and _number(nominal) and value > 0 and nominal > 0:
+        return {axis: value / nominal}
+    return {axis: value}
 
 
 def distance(a: Mapping[str, Any], b: Mapping[str, Any]) -> float:
-    """Sum over axes of |log f_a - log f_b| (missing: nominal, factor 1); other values: 0 or 1."""
+    """Sum over axes of |log f_a - log f_b| (missing: nominal, factor 1); other numbers
+    |x - y|; anything else 0 if equal, else 1."""
     total = 0.0
     for key in set(a) | set(b):
         x, y = a.get(key, 1.0), b.get(key, 1.0)
-        if isinstance(x, (int, float)) and isinstance(y, (int, float)) and x > 0 and y > 0 \
-                and not isinstance(x, bool) and not isinstance(y, bool):
-            total += abs(math.log(x) - math.log(y))
+        if _number(x) and _number(y):
+            total += abs(math.log(x) - math.log(y)) if x > 0 and y > 0 else abs(x - y)
         else:
             total += 0.0 if x == y else 1.0
     return total
+
+
+def _fingerprint(model) -> str:
+    """Which mesh a solution belongs to (an axis may change the mesh: size, geometry)."""
+    mesh = model.mesh
+    return hashlib.sha1(np.ascontiguousarray(mesh.points).tobytes()
+                        + np.ascontiguousarray(mesh.hexes).tobytes()).hexdigest()[:16]
 
 
 def _posture_key(posture: Mapping[str, float]) -> tuple:
@@ -66,36 +88,42 @@ class WarmStart:
     def __init__(self) -> None:
         self._point: dict[str, Any] = {}
         self._case: str | None = None
-        self._entries: dict[tuple, list] = {}   # posture key -> [(point, tendons, WarmGuess, case id)]
+        # (mesh fingerprint, posture key) -> [(point, tendons, WarmGuess, case id)], oldest first
+        self._entries: dict[tuple, list] = {}
         self.used = 0
 
     def at(self, point: Mapping[str, Any], case_id: str | None = None) -> None:
         self._point, self._case = dict(point), case_id
 
     def guess(self, model, posture: Mapping[str, float], tendon_forces: Mapping[str, float]) -> WarmGuess | None:
-        entries = self._entries.get(_posture_key(posture))
+        """The nearest solution at this posture on this mesh, or None (ties: the latest)."""
+        entries = self._entries.get((_fingerprint(model), _posture_key(posture)))
         if not entries:
             return None
         tendons = frozenset(k for k, v in tendon_forces.items() if v)
-        near = min(entries, key=lambda e: distance(e[0], self._point))
-        same = [e for e in entries if e[1] == tendons and e[2].loaded is not None]
+        latest_first = entries[::-1]
+        near = min(latest_first, key=lambda e: distance(e[0], self._point))
+        same = [e for e in latest_first if e[1] == tendons and e[2].loaded is not None]
         loaded = min(same, key=lambda e: distance(e[0], self._point))[2].loaded if same else None
-        if near[2].unloaded.shape != model.mesh.points.shape:
-            return None
         self.used += 1
         return WarmGuess(near[2].unloaded, loaded)
 
     def solved(self, model, sol) -> None:
+        """Keep a converged solution (one per case, point and tendons: the latest of a coupling loop)."""
         if not sol.converged:
             return
         tendons = frozenset(k for k, v in sol.tendon_forces.items() if v)
-        self._entries.setdefault(_posture_key(sol.posture), []).append(
-            (dict(self._point), tendons, warm_guess(model, sol), self._case))
+        self._add((_fingerprint(model), _posture_key(sol.posture)),
+                  (dict(self._point), tendons, warm_guess(model, sol), self._case))
+
+    def _add(self, key: tuple, entry: tuple) -> None:
+        entries = [e for e in self._entries.get(key, []) if (e[0], e[1], e[3]) != (entry[0], entry[1], entry[3])]
+        self._entries[key] = entries + [entry]
 
     def export(self, case_id: str) -> dict[str, np.ndarray]:
         """The solutions case ``case_id`` added, as named arrays (``meta``: JSON of their keys)."""
         meta, arrays = [], {}
-        for key, entries in self._entries.items():
+        for (mesh, posture), entries in self._entries.items():
             for point, tendons, guess, case in entries:
                 if case != case_id:
                     continue
@@ -103,13 +131,14 @@ class WarmStart:
                 arrays[f"unloaded_{i}"] = guess.unloaded
                 if guess.loaded is not None:
                     arrays[f"loaded_{i}"] = guess.loaded
-                meta.append({"posture": [list(k) for k in key], "point": point, "tendons": sorted(tendons)})
+                meta.append({"mesh": mesh, "posture": [list(k) for k in posture], "point": point,
+                             "tendons": sorted(tendons)})
         return {"meta": np.array(json.dumps(meta)), **arrays}
 
     def restore(self, arrays: Mapping[str, np.ndarray], case_id: str | None = None) -> None:
         """Add the solutions :meth:`export` wrote for a case finished before a resume."""
         for i, m in enumerate(json.loads(str(arrays["meta"]))):
-            key = tuple((j, a) for j, a in m["posture"])
+            key = (m["mesh"], tuple((j, a) for j, a in m["posture"]))
             loaded = arrays.get(f"loaded_{i}")
             guess = WarmGuess(np.asarray(arrays[f"unloaded_{i}"]), None if loaded is None else np.asarray(loaded))
-            self._entries.setdefault(key, []).append((m["point"], frozenset(m["tendons"]), guess, case_id))
+            self._add(key, (m["point"], frozenset(m["tendons"]), guess, case_id))
