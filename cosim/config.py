@@ -79,7 +79,8 @@ def _cross_checks(cfg: Config):
     if cfg.fem is not None:  # a pattern the mesh cannot be built from fails here, before any solve
         from meshes.apparatus import geometry_problems
         for problem in geometry_problems(anat, cfg.fem.geometry):
-            yield ("fem.geometry", ConfigProblem.MISSING, problem, "a pattern the mesh can be built from (docs/config_reference.md)")
+            yield ("fem.geometry", ConfigProblem.MISSING, problem,
+                   "a pattern the mesh can be built from (docs/config_reference.md)")
     if (hasattr(study, "tendon_forces") or hasattr(study, "fe_tendons")) and cfg.fem is None:
         yield ("fem", None, "this study needs the fem section (extend configs/finger.yaml)", "section FemConfig")
     if hasattr(study, "initial_posture"):
@@ -103,7 +104,8 @@ def _cross_checks(cfg: Config):
 # --------------------------------------------------------------------------------------
 # raw YAML: extends and overrides
 
-#: libyaml's parser when PyYAML was built with it (about 10x faster; same documents)
+#: libyaml's parser when PyYAML was built with it (same documents; configs/finger.yaml 3.0 against
+#: 28.3 ms with the pure-Python SafeLoader)
 _LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 _PARSED: dict[tuple, Any] = {}   # (path, mtime, size) -> parsed document: a sweep reads its bases per case
 

@@ -1,6 +1,7 @@
 """Running a study: config in, files and a summary out (one direction only)."""
 from __future__ import annotations
 
+import inspect
 import logging
 import os
 import time
@@ -32,14 +33,16 @@ def run_study(cfg: Config, out_dir: str, progress: Callable[[int, int, str], Non
     atomic_write(os.path.join(out_dir, "config.resolved.yaml"), resolved_yaml(cfg))
     kind = study_type(cfg)
     start = time.perf_counter()
+    run = runner_for(kind)
     if apparatus is None:
-        body = runner_for(kind)(cfg, out_dir, progress)
-    elif kind.startswith("cosim_"):
-        body = runner_for(kind)(cfg, out_dir, progress, apparatus=apparatus)
+        body = run(cfg, out_dir, progress)
+    elif "apparatus" in inspect.signature(run).parameters:
+        body = run(cfg, out_dir, progress, apparatus=apparatus)
     else:
         raise CosimError(f"study type {kind} has no apparatus to replace (only cosim_* studies do)")
     summary = {"config_hash": config_hash(cfg), "versions": versions(), "study_type": kind,
-               **({"apparatus": type(apparatus).__name__} if apparatus is not None else {}), **body, "wall_time_s": time.perf_counter() - start}
+               **({"apparatus": type(apparatus).__name__} if apparatus is not None else {}), **body,
+               "wall_time_s": time.perf_counter() - start}
     write_json(os.path.join(out_dir, "summary.json"), summary)
     log.info("wrote %s", os.path.join(out_dir, "summary.json"))
     return summary

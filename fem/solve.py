@@ -102,7 +102,7 @@ class WarmGuess:
 def warm_guess(model: "FEModel", sol: "FESolution") -> WarmGuess:
     """The :class:`WarmGuess` a converged solution offers its neighbours."""
     skin = _skin(model, sol.posture)
-    loaded = _pull(model, sol.u_loaded, skin) if sol.u_loaded is not sol.u_unloaded else None
+    loaded = _pull(model, sol.u_loaded, skin) if any(sol.tendon_forces.values()) else None
     return WarmGuess(_pull(model, sol.u_unloaded, skin), loaded)
 
 
@@ -300,12 +300,12 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     shape = model.mesh.points.shape
     if warm is not None and (warm.unloaded.shape != shape or (warm.loaded is not None and warm.loaded.shape != shape)):
         raise ValueError("the warm guess is of another mesh")
+    loaded_guess = warm.loaded if warm is not None else None
     if unloaded is not None:
         if unloaded.posture != dict(posture) or unloaded.u_unloaded is None:
             raise ValueError("the reused unloaded state is of another posture")
         return _force_ramp(model, dict(posture), tendon_forces, np.array(unloaded.u_unloaded, float),
-                           OrderedSolver(), reused=True,
-                           end_guess=warm.loaded if warm is not None else None)
+                           OrderedSolver(), reused=True, end_guess=loaded_guess)
     if warm is not None:  # a deviation at rest is a displacement (the frames are the identity there)
         u0 = np.zeros(model.ndofs)
         u0[model.dofs] = warm.unloaded
@@ -314,17 +314,19 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     solver = OrderedSolver()  # one fill-reducing ordering for every Newton step of this solve
     out = FESolution(posture=dict(posture), tendon_forces=dict(tendon_forces), u_unloaded=u,
                      u_loaded=u, converged=False, message="")
-    deg = lambda f: ", ".join(f"{j} {np.degrees(f * a):.1f}" for j, a in posture.items()) + " deg"  # noqa: E731
     at = lambda f: {j: f * a for j, a in posture.items()}  # noqa: E731
     steps = 1 if warm is not None else model.config.solver.rotation_steps
     u, ok, msg = _ramp(model, u, lambda f: (at(f), zero), "posture", steps,
-                       out, lambda f: "posture " + deg(f), solver)
+                       out, lambda f: "posture " + _degrees(at(f)), solver)
     out.u_unloaded = u
     if not ok:
         out.message = msg
         return out
-    return _force_ramp(model, posture, tendon_forces, u, solver, out=out,
-                       end_guess=warm.loaded if warm is not None else None)
+    return _force_ramp(model, posture, tendon_forces, u, solver, out=out, end_guess=loaded_guess)
+
+
+def _degrees(posture: dict) -> str:
+    return ", ".join(f"{j} {np.degrees(a):.1f}" for j, a in posture.items()) + " deg"
 
 
 def _force_ramp(model: FEModel, posture: dict, tendon_forces: dict, u: np.ndarray, solver,
@@ -335,13 +337,13 @@ def _force_ramp(model: FEModel, posture: dict, tendon_forces: dict, u: np.ndarra
         out = FESolution(posture=dict(posture), tendon_forces=dict(tendon_forces), u_unloaded=u,
                          u_loaded=u, converged=False, message="")
     full_load = tendon_load_vector(model, tendon_forces)
-    deg = ", ".join(f"{j} {np.degrees(a):.1f}" for j, a in posture.items()) + " deg"
     forces = ", ".join(f"{k} {v:.3g} N" for k, v in tendon_forces.items())
     ok, msg = True, ""
     if np.any(full_load):
         u, ok, msg = _ramp(model, u, lambda f: (posture, f * full_load), "force",
                            model.config.solver.force_steps, out,
-                           lambda f: f"posture {deg}, {100 * f:.0f} % of {forces}", solver, end_guess)
+                           lambda f: f"posture {_degrees(posture)}, {100 * f:.0f} % of {forces}", solver,
+                           end_guess)
     out.u_loaded = u
     out.converged = ok
     out.message = (msg or "converged") + (" (posture ramp reused)" if reused else "")

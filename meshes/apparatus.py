@@ -193,6 +193,9 @@ def pattern_polygons(anatomy, geometry) -> dict[str, list[np.ndarray]]:
                       _rect(lm["hood_start"], lm["mcp"], H - SAGITTAL_ANCHOR, H)]}
 
 
+_PAST_MIDLINE = "the pattern wraps past the volar midline (|s| >= pi * rho)"
+
+
 def geometry_problems(anatomy, geometry) -> list[str]:
     """What is wrong with a pattern geometry on this anatomy (empty: nothing); checked at config load."""
     g, lm = geometry, landmarks(anatomy, geometry)
@@ -215,9 +218,6 @@ def geometry_problems(anatomy, geometry) -> list[str]:
                 if np.any(np.abs(pts[:, 1]) >= np.pi * rho):
                     return [_PAST_MIDLINE]
     return bad
-
-
-_PAST_MIDLINE = "the pattern wraps past the volar midline (|s| >= pi * rho)"
 
 
 def _check_geometry(anatomy, geometry) -> None:

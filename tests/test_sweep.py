@@ -15,9 +15,8 @@ import yaml
 from cosim.errors import ConfigError
 from cosim.sweep import expand, load_spec, run_sweep
 from cosim.sweep.report import write_reports
-from cosim.sweep.cases import plan
+from cosim.sweep.cases import distance, plan, point_of
 from cosim.sweep.store import CaseStore
-from cosim.sweep.warm import distance, point_of
 from cosim.sweep.worker import run_case
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -45,10 +45,14 @@ def tendon_forces_of(muscle_forces: Mapping[str, float], fe_tendon: Mapping[str,
 
 @dataclass
 class ApparatusStats:
-    solves: int = 0
-    newton_iterations: int = 0
-    wall_time_s: float = 0.0
     records: list = field(default_factory=list)   # per solve: posture, forces, iterations, time
+
+    def summary(self, first: int = 0) -> dict:
+        """Solves, Newton iterations and wall time of the solves from record ``first`` on."""
+        mine = self.records[first:]
+        return {"solves": len(mine), "newton_iterations": sum(r["newton_iterations"] for r in mine),
+                "wall_time_s": sum(r["wall_time_s"] for r in mine),
+                "warm_start": any(r["warm_start"] for r in mine)}
 
 
 class FeApparatus:
@@ -91,9 +95,6 @@ class FeApparatus:
         if self.warm_start is not None:
             self.warm_start.solved(self.model, sol)
         elapsed = time.perf_counter() - start
-        self.stats.solves += 1
-        self.stats.newton_iterations += sol.newton_iterations
-        self.stats.wall_time_s += elapsed
         self.stats.records.append({"posture_deg": {j: float(np.degrees(a)) for j, a in at.items()},
                                    "tendon_forces_N": forces, "converged": sol.converged,
                                    "newton_iterations": sol.newton_iterations, "wall_time_s": elapsed,

@@ -67,9 +67,7 @@ def run(cfg, out_dir: str, progress=None, apparatus=None, plots: bool = True) ->
         "interface": interface,
     }
     if fe_apparatus is not None:
-        st = fe_apparatus.stats
-        summary["fe"] = {"solves": st.solves, "newton_iterations": st.newton_iterations,
-                         "wall_time_s": st.wall_time_s}
+        summary["fe"] = fe_apparatus.stats.summary()
     if surrogate is not None:
         summary["surrogate"] = surrogate.stats.report()
     if res.failure:

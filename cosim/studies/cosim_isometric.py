@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import logging
 import os
-from dataclasses import asdict
 
 import numpy as np
 
@@ -107,11 +106,8 @@ def run(cfg, out_dir: str, progress=None, apparatus=None, warm_start=None, plots
                                    force_scale=study.coupling.force_scale, name=case.name)
         rec = case_record(res, published)
         if isinstance(apparatus, FeApparatus) and len(apparatus.stats.records) > solved_before:
-            mine = apparatus.stats.records[solved_before:]   # every FE solve of this case's coupling
-            rec["fe"] = {**mine[-1], "solves": len(mine),
-                         "newton_iterations": sum(r["newton_iterations"] for r in mine),
-                         "wall_time_s": sum(r["wall_time_s"] for r in mine),
-                         "warm_start": any(r.get("warm_start") for r in mine)}
+            # the last FE solve of this case's coupling, with the totals of all of them
+            rec["fe"] = {**apparatus.stats.records[-1], **apparatus.stats.summary(solved_before)}
         records.append(rec)
         log_rows += [{"case": case.name, **row} for row in res.log]
         write_json(os.path.join(out_dir, "cases", f"{case.name}.json"), rec)
@@ -138,7 +134,7 @@ def run(cfg, out_dir: str, progress=None, apparatus=None, warm_start=None, plots
                                                  for r in records),
                "published": {"source": published.get("source"), "posture_note": published.get("posture_note")}}
     if isinstance(apparatus, FeApparatus):
-        summary["fe"] = {k: v for k, v in asdict(apparatus.stats).items() if k != "records"}
+        summary["fe"] = apparatus.stats.summary()
     return summary
 
 

@@ -9,13 +9,14 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
 from ..config import apply_overrides, config_hash, load_config, load_raw
 from .spec import Axis, SweepSpec, base_value
 
-__all__ = ["Case", "expand", "case_id", "plan"]
+__all__ = ["Case", "expand", "case_id", "plan", "point_of", "distance"]
 
 _SPLITTABLE = ("postures", "cases")
 
@@ -49,13 +50,14 @@ def _levels(axis: Axis, raw: dict) -> list[tuple[Any, float | None]]:
     return [(v, None) for v in axis.levels]
 
 
-def _is_nominal(axis: Axis, raw: dict, value: Any, factor: float | None) -> bool:
-    if factor is not None:
-        return abs(factor - 1.0) < 1e-12
+_ABSENT = object()
+
+
+def _base_or_absent(raw: dict, path: str) -> Any:
     try:
-        return base_value(raw, axis.path) == value
+        return base_value(raw, path)
     except KeyError:
-        return False
+        return _ABSENT
 
 
 def _points(spec: SweepSpec, raw: dict) -> list[tuple[dict, dict]]:
@@ -72,15 +74,14 @@ def _points(spec: SweepSpec, raw: dict) -> list[tuple[dict, dict]]:
         return out
     out.append(({}, {"axis": None, "factor": 1.0 if all(a.relative for a in spec.axes) else None}))
     for axis, lv in zip(spec.axes, levels):
+        nominal = _base_or_absent(raw, axis.path)
         for value, factor in lv:
-            if not _is_nominal(axis, raw, value, factor):
-                labels = {"axis": axis.label, "path": axis.path, "value": value, "factor": factor}
-                if factor is None:  # an absolute level: its distance from nominal (cosim.sweep.warm)
-                    try:
-                        labels["nominal"] = base_value(raw, axis.path)
-                    except KeyError:
-                        pass
-                out.append(({axis.path: value}, labels))
+            if (abs(factor - 1.0) < 1e-12) if factor is not None else (value == nominal):
+                continue   # the nominal point, run once above
+            labels = {"axis": axis.label, "path": axis.path, "value": value, "factor": factor}
+            if factor is None and nominal is not _ABSENT:  # an absolute level: its distance from nominal
+                labels["nominal"] = nominal
+            out.append(({axis.path: value}, labels))
     return out
 
 
@@ -112,6 +113,43 @@ def expand(spec: SweepSpec) -> list[Case]:
     return cases
 
 
+def _number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def point_of(labels: Mapping[str, Any]) -> dict[str, Any]:
+    """The sweep point of a case from its labels: {axis: factor of the nominal value} (empty: nominal).
+
+    An absolute level becomes the factor value / nominal when both are positive numbers
+    (the labels carry the base config's value as ``nominal``), so every axis is measured
+    from its nominal value; other levels stay as they are (compared as equal or not).
+    """
+    if "levels" in labels:
+        return dict(labels["levels"])
+    axis = labels.get("axis")
+    if axis is None:
+        return {}
+    if labels.get("factor") is not None:
+        return {axis: labels["factor"]}
+    value, nominal = labels.get("value"), labels.get("nominal")
+    if _number(value) and _number(nominal) and value > 0 and nominal > 0:
+        return {axis: value / nominal}
+    return {axis: value}
+
+
+def distance(a: Mapping[str, Any], b: Mapping[str, Any]) -> float:
+    """Sum over axes of |log f_a - log f_b| (missing: nominal, factor 1); other numbers
+    |x - y|; anything else 0 if equal, else 1."""
+    total = 0.0
+    for key in set(a) | set(b):
+        x, y = a.get(key, 1.0), b.get(key, 1.0)
+        if _number(x) and _number(y):
+            total += abs(math.log(x) - math.log(y)) if x > 0 and y > 0 else abs(x - y)
+        else:
+            total += 0.0 if x == y else 1.0
+    return total
+
+
 def _family(case: Case) -> tuple:
     """Cases that solve the same FE posture: same base and configuration, same split posture.
 
@@ -138,8 +176,6 @@ def plan(cases: list[Case], warm_start: bool) -> list[tuple[list[Case], int | No
     """
     if not warm_start:
         return [([c], None) for c in cases]
-    from .warm import distance, point_of
-    order = {c.id: i for i, c in enumerate(cases)}
     families: dict[tuple, list[Case]] = {}
     for c in cases:
         families.setdefault(_family(c), []).append(c)
@@ -154,7 +190,7 @@ def plan(cases: list[Case], warm_start: bool) -> list[tuple[list[Case], int | No
         for c in members:
             if point_of(c.labels):
                 branches.setdefault(c.labels.get("axis"), []).append(c)
-        for branch in branches.values():
-            branch.sort(key=lambda c: (round(distance(point_of(c.labels), {}), 9), order[c.id]))
+        for branch in branches.values():  # stable: equally far levels keep the expansion order
+            branch.sort(key=lambda c: round(distance(point_of(c.labels), {}), 9))
             out.append((branch, root))
     return out

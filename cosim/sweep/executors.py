@@ -52,14 +52,16 @@ Plan = list[tuple[list[Case], "int | None"]]
 
 
 def _drive(submit: Callable, first_done: Callable[[list], Iterable], plan: Plan, warm_start: bool,
-           restore: Callable[[str], "dict | None"] | None = None) -> Iterator[list[tuple]]:
-    """Submit cases as their chains allow; yield ``[(record, warm)]`` per finished case.
+           restore: Callable[[str], "dict | None"] | None = None) -> Iterator[tuple[dict, "dict | None"]]:
+    """Submit cases as their chains allow; yield ``(record, warm)`` per finished case.
 
     ``submit(case, carrier) -> future`` of ``(record, carrier)``;
     ``first_done(futures)`` blocks until at least one is done and returns those.
     ``warm`` is what the case added to the carrier (:meth:`WarmStart.export`), or
     None. ``restore(case_id)`` returns that export for a case finished before a
     resume (it is not run again, its solutions go into the carrier), else None.
+    Only the futures still running are held (a finished one's carrier is passed on
+    and dropped); they are cancelled if the caller stops early.
     """
     children: dict[int, list[int]] = {}
     for i, (_, parent) in enumerate(plan):
@@ -83,38 +85,32 @@ def _drive(submit: Callable, first_done: Callable[[list], Iterable], plan: Plan,
     for i, (_, parent) in enumerate(plan):
         if parent is None:
             advance(i, 0, WarmStart() if warm_start else None)
-    while pending:
-        for fut in list(first_done(list(pending))):
-            chain, position = pending.pop(fut)
-            record, carrier = fut.result()
-            yield [(record, carrier.export(record["id"]) if carrier is not None else None)]
-            advance(chain, position + 1, carrier)
+    try:
+        while pending:
+            for fut in list(first_done(list(pending))):
+                chain, position = pending.pop(fut)
+                record, carrier = fut.result()
+                yield record, (carrier.export(record["id"]) if carrier is not None else None)
+                advance(chain, position + 1, carrier)
+    finally:
+        for fut in pending:
+            fut.cancel()
 
 
 def run_local(plan: Plan, *, workers: int, warm_start: bool, scheduler: str | None = None,
-              restore: Callable[[str], "dict | None"] | None = None) -> Iterator[list[tuple]]:
+              restore: Callable[[str], "dict | None"] | None = None) -> Iterator[tuple[dict, "dict | None"]]:
     """A local process pool (fresh interpreters, so workers share no state with the parent)."""
     if scheduler:
         raise ConfigError(ConfigProblem("--scheduler", scheduler, "only the dask executor takes a scheduler",
                                         "--executor dask"))
     with _single_threaded_children(), cf.ProcessPoolExecutor(
             max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures: list = []
-
-        def submit(case, carrier):
-            futures.append(pool.submit(run_step, case, carrier))
-            return futures[-1]
-
-        try:
-            yield from _drive(submit, lambda fs: cf.wait(fs, return_when=cf.FIRST_COMPLETED).done,
-                              plan, warm_start, restore)
-        finally:
-            for fut in futures:
-                fut.cancel()
+        yield from _drive(lambda case, carrier: pool.submit(run_step, case, carrier),
+                          lambda fs: cf.wait(fs, return_when=cf.FIRST_COMPLETED).done, plan, warm_start, restore)
 
 
 def run_dask(plan: Plan, *, workers: int, warm_start: bool, scheduler: str | None = None,
-             restore: Callable[[str], "dict | None"] | None = None) -> Iterator[list[tuple]]:
+             restore: Callable[[str], "dict | None"] | None = None) -> Iterator[tuple[dict, "dict | None"]]:
     """Dask distributed: an existing scheduler (``scheduler`` address) or a LocalCluster of ``workers``."""
     try:
         from dask.distributed import Client, LocalCluster, wait
@@ -138,10 +134,10 @@ def run_dask(plan: Plan, *, workers: int, warm_start: bool, scheduler: str | Non
                 cluster.close()
 
 
-EXECUTORS: dict[str, Callable[..., Iterator[list[tuple]]]] = {"local": run_local, "dask": run_dask}
+EXECUTORS: dict[str, Callable[..., Iterator[tuple]]] = {"local": run_local, "dask": run_dask}
 
 
-def executor_for(name: str) -> Callable[..., Iterator[list[tuple]]]:
+def executor_for(name: str) -> Callable[..., Iterator[tuple]]:
     if name not in EXECUTORS:
         close = difflib.get_close_matches(name, EXECUTORS, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""

@@ -68,15 +68,14 @@ def run_sweep(spec_path: str, out_dir: str, *, executor: str = "local", workers:
         restore = stored.get if finished else None
     else:
         tasks, restore = plan(todo, False), None
-    for results in run(tasks, workers=workers, warm_start=spec.warm_start, scheduler=scheduler, restore=restore):
-        records = [record for record, _ in results]
-        for record, warm in results:
-            if warm is not None:  # before the record: a stored record implies its solutions
-                store.put_warm(record["id"], warm)
-            store.put(record)
-            if record["status"] != "ok":
-                log.warning("case %s %s: %s", record["id"], record["status"], record["reason"])
-        progress.update(len(records), sum(r["status"] != "ok" for r in records))
+    for record, warm in run(tasks, workers=workers, warm_start=spec.warm_start, scheduler=scheduler,
+                            restore=restore):
+        if warm is not None:  # before the record: a stored record implies its solutions
+            store.put_warm(record["id"], warm)
+        store.put(record)
+        if record["status"] != "ok":
+            log.warning("case %s %s: %s", record["id"], record["status"], record["reason"])
+        progress.update(1, int(record["status"] != "ok"))
     elapsed = time.perf_counter() - start
     records = [store.get(c.id) or {"id": c.id, "base": c.base, "labels": c.labels, "overrides": c.overrides,
                                    "status": "not_run", "reason": "no record after the run", "results": {}}

@@ -9,14 +9,14 @@ the chains it continues.
 """
 from __future__ import annotations
 
+import io
 import json
 import logging
 import os
-import tempfile
 
 import numpy as np
 
-from ..results import write_json
+from ..results import atomic_write, write_json
 
 __all__ = ["CaseStore"]
 
@@ -39,15 +39,17 @@ class CaseStore:
     def put(self, record: dict) -> None:
         write_json(self._path(record["id"]), record)
 
+    def _warm_path(self, case_id: str) -> str:
+        return os.path.join(self.folder, f"{case_id}.warm.npz")
+
     def put_warm(self, case_id: str, arrays: dict) -> None:
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=self.folder)
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, os.path.join(self.folder, f"{case_id}.warm.npz"))
+        buffer = io.BytesIO()
+        np.savez(buffer, **arrays)
+        atomic_write(self._warm_path(case_id), buffer.getvalue())
 
     def get_warm(self, case_id: str) -> dict | None:
         try:
-            with np.load(os.path.join(self.folder, f"{case_id}.warm.npz"), allow_pickle=False) as data:
+            with np.load(self._warm_path(case_id), allow_pickle=False) as data:
                 return {k: data[k] for k in data.files}
         except Exception:  # noqa: BLE001 - missing, truncated or not an npz: the case runs again
             return None

@@ -1,9 +1,10 @@
 """Warm starts: each FE solve of a sweep starts from the nearest finished neighbour's solution.
 
 A :class:`WarmStart` travels along a chain of cases (:func:`cosim.sweep.cases.plan`)
-from worker to worker with the case records. It keeps every solution of the
-chain as a :class:`fem.solve.WarmGuess` (node deviations from the bones' rigid
-motion) by posture; a new solve at that posture starts from the solution whose
+from worker to worker with the case records. It keeps the solutions of the
+chain (one per case and tendons: the latest of a coupling loop) as
+:class:`fem.solve.WarmGuess` (node deviations from the bones' rigid motion) by
+mesh and posture; a new solve at that posture starts from the solution whose
 sweep point (axis factors) is nearest to its own, so a chain that branches from
 the nominal case continues the nominal equilibrium level by level. The loaded
 state is offered only for the same tendons (the force ramp of another muscle
@@ -18,51 +19,25 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
 from fem.solve import WarmGuess, warm_guess
+from .cases import distance
 
-__all__ = ["WarmStart", "point_of", "distance"]
-
-
-def _number(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
+__all__ = ["WarmStart"]
 
 
-def point_of(labels: Mapping[str, Any]) -> dict[str, Any]:
-    """The sweep point of a case from its labels: {axis: factor of the nominal value} (empty: nominal).
-
-    An absolute level becomes the factor value / nominal when both are positive numbers
-    (the labels carry the base config's value as ``nominal``), so every axis is measured
-    from its nominal value; other levels stay as they are (compared as equal or not).
-    """
-    if "levels" in labels:
-        return dict(labels["levels"])
-    axis = labels.get("axis")
-    if axis is None:
-        return {}
-    if labels.get("factor") is not None:
-        return {axis: labels["factor"]}
-    value, nominal = labels.get("value"), labels.get("nominal")
-    if _number(value) and _number(nominal) and value > 0 and nominal > 0:
-        return {axis: value / nominal}
-    return {axis: value}
+class _Entry(NamedTuple):
+    point: dict          # sweep point of the case that solved it (cosim.sweep.cases.point_of)
+    tendons: frozenset   # tendons under load
+    guess: WarmGuess
+    case: str | None     # case id
 
 
-def distance(a: Mapping[str, Any], b: Mapping[str, Any]) -> float:
-    """Sum over axes of |log f_a - log f_b| (missing: nominal, factor 1); other numbers
-    |x - y|; anything else 0 if equal, else 1."""
-    total = 0.0
-    for key in set(a) | set(b):
-        x, y = a.get(key, 1.0), b.get(key, 1.0)
-        if _number(x) and _number(y):
-            total += abs(math.log(x) - math.log(y)) if x > 0 and y > 0 else abs(x - y)
-        else:
-            total += 0.0 if x == y else 1.0
-    return total
+def _tendons(forces: Mapping[str, float]) -> frozenset:
+    return frozenset(k for k, v in forces.items() if v)
 
 
 def _fingerprint(model) -> str:
@@ -88,8 +63,7 @@ class WarmStart:
     def __init__(self) -> None:
         self._point: dict[str, Any] = {}
         self._case: str | None = None
-        # (mesh fingerprint, posture key) -> [(point, tendons, WarmGuess, case id)], oldest first
-        self._entries: dict[tuple, list] = {}
+        self._entries: dict[tuple, list[_Entry]] = {}   # (mesh fingerprint, posture key) -> oldest first
         self.used = 0
 
     def at(self, point: Mapping[str, Any], case_id: str | None = None) -> None:
@@ -97,42 +71,38 @@ class WarmStart:
 
     def guess(self, model, posture: Mapping[str, float], tendon_forces: Mapping[str, float]) -> WarmGuess | None:
         """The nearest solution at this posture on this mesh, or None (ties: the latest)."""
-        entries = self._entries.get((_fingerprint(model), _posture_key(posture)))
+        entries = self._entries.get((_fingerprint(model), _posture_key(posture)), [])[::-1]
         if not entries:
             return None
-        tendons = frozenset(k for k, v in tendon_forces.items() if v)
-        latest_first = entries[::-1]
-        near = min(latest_first, key=lambda e: distance(e[0], self._point))
-        same = [e for e in latest_first if e[1] == tendons and e[2].loaded is not None]
-        loaded = min(same, key=lambda e: distance(e[0], self._point))[2].loaded if same else None
+        tendons = _tendons(tendon_forces)
+        nearest = lambda es: min(es, key=lambda e: distance(e.point, self._point))  # noqa: E731
+        same = [e for e in entries if e.tendons == tendons and e.guess.loaded is not None]
         self.used += 1
-        return WarmGuess(near[2].unloaded, loaded)
+        return WarmGuess(nearest(entries).guess.unloaded, nearest(same).guess.loaded if same else None)
 
     def solved(self, model, sol) -> None:
         """Keep a converged solution (one per case, point and tendons: the latest of a coupling loop)."""
-        if not sol.converged:
-            return
-        tendons = frozenset(k for k, v in sol.tendon_forces.items() if v)
-        self._add((_fingerprint(model), _posture_key(sol.posture)),
-                  (dict(self._point), tendons, warm_guess(model, sol), self._case))
+        if sol.converged:
+            self._add((_fingerprint(model), _posture_key(sol.posture)),
+                      _Entry(dict(self._point), _tendons(sol.tendon_forces), warm_guess(model, sol), self._case))
 
-    def _add(self, key: tuple, entry: tuple) -> None:
-        entries = [e for e in self._entries.get(key, []) if (e[0], e[1], e[3]) != (entry[0], entry[1], entry[3])]
-        self._entries[key] = entries + [entry]
+    def _add(self, key: tuple, entry: _Entry) -> None:
+        same = lambda e: (e.point, e.tendons, e.case) == (entry.point, entry.tendons, entry.case)  # noqa: E731
+        self._entries[key] = [e for e in self._entries.get(key, []) if not same(e)] + [entry]
 
     def export(self, case_id: str) -> dict[str, np.ndarray]:
         """The solutions case ``case_id`` added, as named arrays (``meta``: JSON of their keys)."""
         meta, arrays = [], {}
         for (mesh, posture), entries in self._entries.items():
-            for point, tendons, guess, case in entries:
-                if case != case_id:
+            for e in entries:
+                if e.case != case_id:
                     continue
                 i = len(meta)
-                arrays[f"unloaded_{i}"] = guess.unloaded
-                if guess.loaded is not None:
-                    arrays[f"loaded_{i}"] = guess.loaded
-                meta.append({"mesh": mesh, "posture": [list(k) for k in posture], "point": point,
-                             "tendons": sorted(tendons)})
+                arrays[f"unloaded_{i}"] = e.guess.unloaded
+                if e.guess.loaded is not None:
+                    arrays[f"loaded_{i}"] = e.guess.loaded
+                meta.append({"mesh": mesh, "posture": [list(k) for k in posture], "point": e.point,
+                             "tendons": sorted(e.tendons)})
         return {"meta": np.array(json.dumps(meta)), **arrays}
 
     def restore(self, arrays: Mapping[str, np.ndarray], case_id: str | None = None) -> None:
@@ -141,4 +111,4 @@ class WarmStart:
             key = (m["mesh"], tuple((j, a) for j, a in m["posture"]))
             loaded = arrays.get(f"loaded_{i}")
             guess = WarmGuess(np.asarray(arrays[f"unloaded_{i}"]), None if loaded is None else np.asarray(loaded))
-            self._add(key, (m["point"], frozenset(m["tendons"]), guess, case_id))
+            self._add(key, _Entry(m["point"], frozenset(m["tendons"]), guess, case_id))

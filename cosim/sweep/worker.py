@@ -18,8 +18,8 @@ import traceback
 from ..config import config_hash, load_config
 from ..runner import study_type
 from ..studies import runner_for
-from .cases import Case
-from .warm import WarmStart, point_of
+from .cases import Case, point_of
+from .warm import WarmStart
 
 __all__ = ["run_case", "run_step"]
 
