@@ -214,19 +214,25 @@ mbd:
 
 fem:
   mesh: {size_mm: 1.5, layers: 1}
-  # Hood: the sagittal bands wrap round the metacarpal head to the volar plate (Garcia-Elias
-  # et al. 1991), so the hood reaches to within about 1 mm of arc of the volar midline
-  # (pi (7.5 + 0.3) mm = 24.5 mm); the interosseus (FPI) and lumbrical (LUM) join it on its
-  # volar-lateral part, volar to the MCP axis (the intrinsics flex the MCP; An et al. 1983).
-  # Arcs on the 7.8 mm head: 172 and 162 deg from the dorsal midline (the earlier 16 / 14.5 mm
-  # on the 5.3 mm head: 173 and 157 deg); the intrinsic tendons lie 7.4 mm volar to the MCP
-  # axis (their multibody paths 6-9.5 mm). Measured alternatives (validate_fingertip errors
-  # EDC/EI/FPI/LUM): 21.5 / 19.5 mm on a 7.0 mm head 11.8/5.7/33.7/58.5 %; lateral bands at
-  # 4.5 mm 17.9/1.7/23.5/52.5 % but terminal-slip strains of 0.11-0.40 %, below the study's. At 13 / 10.5 mm on the 5.3 mm head
-  # the intrinsics lay 2.1 mm volar and made the FE MCP moment of FPI/LUM extension. Tuned
-  # within the anatomy (one value for every muscle): the fingertip forces of FPI and LUM grow
-  # with this offset, as Qiu and Kamper 2014 found for the intrinsics' positions.
-  geometry: {hood_half_width_mm: 23.5, intrinsic_offset_mm: 22.0}
+  # Hood and intrinsic tendons. The sagittal bands wrap round the metacarpal head towards the
+  # volar plate (Garcia-Elias et al. 1991); the interosseus (FPI, ulnar) and lumbrical (LUM,
+  # radial) tendons pass the MCP volar to its axis (the intrinsics flex the MCP; An et al.
+  # 1983) and volar of the sagittal bands' edge, then run dorsally beside the proximal phalanx
+  # and join the lateral bands over it (the lumbrical the radial band, the interosseus'
+  # oblique fibres the ulnar one; Schultz et al. 1981). Arcs on the 7.8 mm head: hood edge
+  # 19 mm = 140 deg from the dorsal midline, intrinsic centre lines 22 mm = 162 deg (7.4 mm
+  # volar to the MCP axis; their multibody paths 6-9.5 mm); the tendons merge into the bands'
+  # outer edges 20-24 mm distal to the MCP (about the middle of the proximal phalanx), their
+  # ends held on their lines of action 10 mm proximal to the MCP (deep transverse metacarpal
+  # ligament). Before, the intrinsics joined the hood next to the sagittal band anchor, which
+  # took about 70 % of their pull (loaded minus unloaded tension, LUM): PIP and DIP moments
+  # 1.4 and 0.2 mN m against 7.0 and 5.7 on the multibody paths. Measured validate_fingertip
+  # errors EDC/EI/FPI/LUM (with the adhesions and retinacular ligaments below): junction 24 mm,
+  # ends 10 mm proximal 17.2/0.9/2.8/39.8 % (1.0 mm mesh 17.9/1.7/2.7/39.8 %, 0.75 mm
+  # 18.4/2.2/4.7/41.3 %); junction 30 mm, ends 18 mm 14.6/2.2/6.4/42.7 % (1.0 mm mesh); the
+  # former model (tendons joining the hood, half width 23.5 mm) 12.0/5.5/25.4/53.4 %.
+  geometry: {hood_half_width_mm: 19.0, intrinsic_offset_mm: 22.0, intrinsic_start_mm: 10.0,
+             intrinsic_junction_mm: 24.0, intrinsic_fusion_mm: 4.0, intrinsic_clearance_mm: 0.5}
   # Regions: tangent moduli of Table 1 of the reference study (Qian et al. 2014).
   # Poisson ratio 0.3 and thicknesses are assumed (the study's shell thicknesses are not
   # given; extensor apparatus bands are of the order of 0.5-1 mm thick).
@@ -240,21 +246,36 @@ fem:
   # bone-side area, so the distribution does not change with the mesh). Stiffnesses assumed:
   # adhesions and the joint capsule compliant compared with the bands (Garcia-Elias et al.
   # 1991: ~275 N/mm for band segments, ~40 N/mm for intercrossing fibres), insertions stiff
-  # and bonded (anchor: node), adhesions and capsule pulling on lift-off or sliding (anchor:
-  # surface). The sagittal band anchor strip is 1.5 mm wide (meshes.apparatus.SAGITTAL_ANCHOR).
+  # and bonded (anchor: node). Anchors (fem.springs): surface pulls on lift-off or sliding,
+  # glide on lift-off only, track on lift-off or sliding around the bone but lets the sheet
+  # glide along it. The sagittal band anchor strip is 1.5 mm wide (meshes.apparatus).
   springs:
-    radial_adhesion: {stiffness_N_per_mm: 5.0}
-    ulnar_adhesion: {stiffness_N_per_mm: 5.0}
+    # The reference study's adhesions "prevent separation" from the proximal phalanx (section
+    # 2.1): glide. As surface anchors (bonded against sliding) they took the intrinsics' pull
+    # off the lateral bands (LUM: 0.8-1.3 N of 2.5 N) and onto the proximal phalanx.
+    radial_adhesion: {stiffness_N_per_mm: 5.0, anchor: glide}
+    ulnar_adhesion: {stiffness_N_per_mm: 5.0, anchor: glide}
     joint_capsule: {stiffness_N_per_mm: 10.0}
+    # Transverse retinacular and triangular ligaments: hold the lateral bands at their place
+    # round the PIP (lateral band nodes within 3 mm of it, on the middle phalanx) while they
+    # glide along it. Without them the bands slide round the frictionless proximal-phalanx
+    # capsule to 2.5-3 mm volar of the PIP axis at PIP 45 deg (a boutonniere position; the
+    # test tests/test_fem_lateral_bands.py) and flex the PIP. 150 N/mm assumed (stiff: a
+    # ligament, not loose tissue); 50 N/mm: fingertip errors EDC/EI/FPI/LUM 17.7/1.5/6.9/42.3 %
+    # against 17.9/1.7/2.7/39.8 % (1.0 mm mesh).
+    retinacular_ligaments: {stiffness_N_per_mm: 150.0, anchor: track}
     central_slip_insertion: {stiffness_N_per_mm: 500.0, anchor: node}
     terminal_slip_insertion: {stiffness_N_per_mm: 500.0, anchor: node}
     # The sagittal bands end on the volar plate, which is attached firmly to the base of the
     # proximal phalanx (and only loosely to the metacarpal neck): anchored there, the hood
-    # moves with the proximal phalanx and passes the intrinsics' pull on to it (MCP flexion).
-    # slack_mm (free gliding before a spring engages) is 0 for every group: a slack of 1-4 mm
-    # on the sagittal anchor and the adhesions (about the EDC excursion at PIP 45 / DIP 30 deg)
-    # removes most of the posture prestress and raises the FPI/LUM fingertip forces, but it
-    # sends most of the EDC load to the central slip and spoils the EDC/EI forces.
+    # moves with the proximal phalanx. A hood free to glide (anchor glide or track on the
+    # metacarpal) brings every fingertip force within 25 % (1.0 mm mesh, EDC/EI/FPI/LUM
+    # 22.6/7.4/23.5/20.6 % with track) but makes the central slip shorten under the EDC load
+    # at flexed postures (posture 3 / 5 / 8: -0.60 / -0.34 / -0.05 % against the measured
+    # +1.3-4.4 %), so it is not used. Measured with the rest of this model (fingertip errors,
+    # 1.0 mm mesh; CS strain at postures 3 / 5 / 8, 1.5 mm): 20 N/mm 15.0/1.7/2.8/40.2 %,
+    # 0.82/0.91/0.96 %; 10 N/mm 24.2/9.3/1.2/37.8 %; 5 N/mm 32.4/18.8/5.3/35.5 %, 1.04/1.13/
+    # 1.17 %; 20 N/mm with 1 / 2 mm slack 24.5/9.4/2.1/40.0 %, 36.0/23.1/3.1/40.3 %.
     sagittal_band_anchor: {stiffness_N_per_mm: 20.0, anchor: node, bone: proximal}
   # Frictionless penalty contact on the bone capsules, per mm^2 of the sheet's bone side (each
   # node gets it times its tributary area): the penetration and the smoothed contact surface
@@ -266,7 +287,7 @@ fem:
   # grazing nodes (EDC tendon on the metacarpal, slips on the phalanges) from chattering in Newton;
   # it moves the contact surface by at most 0.05 mm, under 1 % of the moment arms.
   contact: {penalty_per_mm2_N_per_mm: 130.0, smoothing_mm: 0.1}
-  # Lines of action at the tendon ends (18-25 mm proximal to the MCP): along the multibody
+  # Lines of action at the tendon ends (10-25 mm proximal to the MCP): along the multibody
   # paths there, which run parallel to the metacarpal (mbd.muscles.*.path). A volar component
   # at an end this far proximal to the MCP gives the pull a large extension moment about it.
   tendons:

@@ -18,8 +18,8 @@ __all__ = ["REGIONS", "SPRING_GROUPS", "TENDONS", "MeshConfig", "ApparatusGeomet
            "SpringGroupConfig", "ContactConfig", "TendonConfig", "SolverConfig", "FemConfig"]
 
 REGIONS = ("central_band", "lateral_bands", "sagittal_band", "central_slip", "terminal_slip")
-SPRING_GROUPS = ("radial_adhesion", "ulnar_adhesion", "joint_capsule", "central_slip_insertion",
-                 "terminal_slip_insertion", "sagittal_band_anchor")
+SPRING_GROUPS = ("radial_adhesion", "ulnar_adhesion", "joint_capsule", "retinacular_ligaments",
+                 "central_slip_insertion", "terminal_slip_insertion", "sagittal_band_anchor")
 TENDONS = ("EDC", "FPI", "LUM")
 
 
@@ -46,7 +46,14 @@ class ApparatusGeometry:
     intrinsic_start: float = setting(Number("mm", gt=0), 0.018, doc="FPI/LUM tendon ends, proximal to the MCP")
     intrinsic_width: float = setting(Number("mm", gt=0), 0.003, doc="FPI and LUM tendon widths")
     intrinsic_offset: float = setting(Number("mm", gt=0), 0.0105, doc="arc of the FPI (ulnar) and LUM (radial) "
-                                      "tendon centre lines from the midline")
+                                      "tendon centre lines from the midline, up to the MCP")
+    intrinsic_junction: float = setting(Number("mm", gt=0), 0.030, doc="distal end of the FPI/LUM tendons, "
+                                        "distal to the MCP: they run volar of the hood's edge past the MCP, "
+                                        "then beside the lateral bands, into which they merge here")
+    intrinsic_fusion: float = setting(Number("mm", gt=0), 0.004, doc="length over which each intrinsic tendon is "
+                                      "joined to its lateral band's outer edge, ending at the junction")
+    intrinsic_clearance: float = setting(Number("mm", gt=0), 0.0005, doc="gap between an intrinsic tendon and "
+                                         "the hood and lateral band edges it runs beside")
     central_band_width: float = setting(Number("mm", gt=0), 0.005, doc="central band width")
     lateral_band_width: float = setting(Number("mm", gt=0), 0.0025, doc="lateral band width")
     lateral_band_offset: float = setting(Number("mm", gt=0), 0.0055, doc="arc of the lateral band centre lines at the PIP")
@@ -74,9 +81,12 @@ class SpringGroupConfig:
 
     enabled: bool = setting(Boolean(), True, doc="include this group")
     stiffness: float = setting(Number("N_per_mm", gt=0), doc="total stiffness of the group, shared by its nodes")
-    anchor: str = setting(Text(("surface", "node")), "surface", doc="surface: anchored on the bone surface "
-                          "under the node, rest length = the initial gap (pulls on lift-off or sliding); "
-                          "node: anchored at the node's rest position, rest length 0 (a bonded insertion)")
+    anchor: str = setting(Text(("surface", "node", "glide", "track")), "surface", doc="surface: anchored on the bone "
+                          "surface under the node, rest length = the initial gap (pulls on lift-off or "
+                          "sliding); node: anchored at the node's rest position, rest length 0 (a bonded "
+                          "insertion); glide: anchored on the bone axis level with the node and sliding "
+                          "with it, rest length = the node's distance from the axis (pulls on lift-off "
+                          "only, the apparatus glides freely along and around the bone)")
     bone: str | None = setting(Text(SEGMENTS), None, optional=True, doc="bone the anchors are fixed to; "
                                "null: the group's anatomical default (fem.springs.GROUP_BONE)")
     slack: float = setting(Number("mm", ge=0), 0.0, doc="free length added to the rest length: the spring "

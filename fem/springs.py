@@ -6,7 +6,12 @@ bone-surface point under its node at the rest posture, so L0 is the initial
 gap and the spring only pulls when the node lifts off or slides away (its
 stiffness to sliding starts at zero and grows with the slide). A ``node``
 anchor sits at the node's rest position (L0 = 0): a bonded insertion, stiff
-in every direction from the start. A group's ``slack`` is added to L0: the
+in every direction from the start. A ``glide`` anchor is the point of the
+bone's axis level with the node, moving with it along the bone: L0 is the
+node's rest distance from the axis, so the spring resists lift-off only and
+lets the apparatus glide along and around the bone (an adhesion that
+"prevents separation", section 2.1 of the reference study, without the
+shear stiffness of a bonded patch). A group's ``slack`` is added to L0: the
 spring engages only once its node has moved that far from the anchor, as
 loose connective tissue lets the apparatus glide before it tightens. A
 group's ``bone`` overrides its anatomical default (:data:`GROUP_BONE`).
@@ -34,6 +39,7 @@ GROUP_BONE = {
     "radial_adhesion": "proximal",
     "ulnar_adhesion": "proximal",
     "joint_capsule": "middle",
+    "retinacular_ligaments": "middle",   # transverse retinacular and triangular ligaments at the PIP
     "central_slip_insertion": "middle",
     "terminal_slip_insertion": "distal",
     "sagittal_band_anchor": "metacarpal",   # volar plate / deep transverse metacarpal ligament
@@ -49,6 +55,11 @@ class SpringSet:
     anchor: np.ndarray          # (S, 3) anchor point in the bone frame
     rest_length: np.ndarray     # (S,)
     stiffness: np.ndarray       # (S,)
+    glide: np.ndarray | None = None   # (S,) bool: anchor slides with the node along the bone axis
+
+    def __post_init__(self):
+        if self.glide is None:
+            object.__setattr__(self, "glide", np.zeros(len(self.node), bool))
 
     @property
     def size(self) -> int:
@@ -59,7 +70,7 @@ def build_springs(anatomy: Anatomy, springs_cfg: dict, node_sets: dict, rest_poi
                   rest_poses: dict, node_area: np.ndarray | None = None) -> SpringSet:
     """Springs of every enabled group; a group's stiffness is shared by its nodes in proportion
     to ``node_area`` (N,) (module docstring), equally if it is ``None``."""
-    groups, group, node, bone, anchor, rest, stiff = [], [], [], [], [], [], []
+    groups, group, node, bone, anchor, rest, stiff, glide = [], [], [], [], [], [], [], []
     for name, cfg in springs_cfg.items():
         if not cfg.enabled:
             continue
@@ -71,8 +82,10 @@ def build_springs(anatomy: Anatomy, springs_cfg: dict, node_sets: dict, rest_poi
         radial[:, 0] = 0.0
         r = np.linalg.norm(radial, axis=1)
         surface = y.copy()
-        if cfg.anchor == "surface":
+        if cfg.anchor in ("surface", "track"):
             surface[:, 1:] *= (anatomy.segment(seg).bone_radius / np.maximum(r, 1e-12))[:, None]
+        elif cfg.anchor == "glide":
+            surface[:, 1:] = 0.0
         gi = len(groups)
         groups.append(name)
         group += [gi] * len(nodes)
@@ -82,9 +95,11 @@ def build_springs(anatomy: Anatomy, springs_cfg: dict, node_sets: dict, rest_poi
         rest += list(np.linalg.norm(y - surface, axis=1) + cfg.slack)
         share = np.ones(len(nodes)) if node_area is None else np.asarray(node_area)[nodes]
         stiff += list(cfg.stiffness * share / share.sum())
+        glide += [cfg.anchor in ("glide", "track")] * len(nodes)
     return SpringSet(groups=tuple(groups), group=np.array(group, int), node=np.array(node, int),
                      bone=np.array(bone, int), anchor=np.array(anchor, float).reshape(-1, 3),
-                     rest_length=np.array(rest, float), stiffness=np.array(stiff, float))
+                     rest_length=np.array(rest, float), stiffness=np.array(stiff, float),
+                     glide=np.array(glide, bool))
 
 
 @dataclass
@@ -100,11 +115,16 @@ def spring_terms(x_nodes: np.ndarray, poses: dict, springs: SpringSet) -> Spring
     """Energy, node forces and Hessian blocks of all springs for node positions ``x_nodes`` (S, 3)."""
     S = springs.size
     anchor = np.empty((S, 3))
+    axis = np.zeros((S, 3))     # bone axis of glide springs (0 for fixed anchors)
     for b, seg in enumerate(SEGMENTS):
         sel = springs.bone == b
         if np.any(sel):
             R, p = poses[seg]
             anchor[sel] = springs.anchor[sel] @ R.T + p
+            axis[sel & springs.glide] = R[:, 0]
+    # a glide anchor follows its node along the axis: d has no axial part, and the Hessian
+    # below holds with the identity replaced by the projection across the axis, P = I - a a^T
+    anchor += axis * np.einsum("ij,ij->i", x_nodes - anchor, axis)[:, None]
     d = x_nodes - anchor
     length = np.linalg.norm(d, axis=1)
     stretch = length - springs.rest_length
@@ -115,6 +135,7 @@ def spring_terms(x_nodes: np.ndarray, poses: dict, springs: SpringSet) -> Spring
     force = -tension[:, None] * e
     ratio = np.where(on, springs.rest_length / np.maximum(length, 1e-15), 0.0)
     ee = e[:, :, None] * e[:, None, :]
-    hess = k[:, None, None] * ((1 - ratio)[:, None, None] * np.eye(3) + ratio[:, None, None] * ee)
+    across = np.eye(3) - axis[:, :, None] * axis[:, None, :]
+    hess = k[:, None, None] * ((1 - ratio)[:, None, None] * across + ratio[:, None, None] * ee)
     return SpringTerms(energy=0.5 * float(np.sum(k * stretch ** 2)), force=force, hessian=hess,
                        anchor_world=anchor, tension=tension)

@@ -62,6 +62,7 @@ __all__ = ["ApparatusMesh", "build_apparatus_mesh", "write_pattern_msh", "patter
 
 BLEND = 0.003            #: half the (minimum) length of the bone-radius blend at a joint [m]
 CAPSULE_HALF = 0.003     #: joint_capsule: central band/slip nodes within this of the PIP [m]
+RETINACULAR_HALF = 0.003  #: retinacular_ligaments: lateral band nodes within this of the PIP [m]
 INSERTION_BAND = 0.002   #: insertion sets: nodes this far proximal of the insertion line [m]
 #: sagittal_band_anchor: hood nodes within this arc of the hood's lateral edge [m]. A fixed width
 #: (the mesh follows its inner edge) rather than one element: the anchored strip, and so the hood's
@@ -116,6 +117,7 @@ def landmarks(anatomy, geometry) -> dict[str, float]:
     cs_end = pip + g.central_slip_insertion
     ts_end = dip + g.terminal_slip_insertion
     return dict(mcp=mcp, pip=pip, dip=dip, edc_end=mcp - g.edc_start, intrinsic_end=mcp - g.intrinsic_start,
+                intrinsic_junction=mcp + g.intrinsic_junction,
                 hood_start=mcp - g.hood_proximal, hood_end=mcp + g.hood_distal,
                 cs_start=cs_end - g.central_slip_length, cs_end=cs_end,
                 ts_start=dip - g.terminal_slip_start, ts_end=ts_end, tip=dip + anatomy.distal.length)
@@ -170,8 +172,16 @@ def pattern_polygons(anatomy, geometry) -> dict[str, list[np.ndarray]]:
         return pts if sign > 0 else pts[::-1]
 
     def tendon(sign):
-        o, iw = g.intrinsic_offset, g.intrinsic_width / 2
-        return _rect(lm["intrinsic_end"], lm["hood_start"], sign * o - iw, sign * o + iw)
+        # volar of the hood's edge up to the MCP, then obliquely to run beside the lateral band
+        # (clear of the hood and the band by the clearance), tapering onto the band's outer edge
+        # over twice the clearance and joined to it over the fusion length up to the junction
+        o, iw, gap, e = g.intrinsic_offset, g.intrinsic_width, g.intrinsic_clearance, c + w
+        junction, fused = lm["intrinsic_junction"], lm["intrinsic_junction"] - g.intrinsic_fusion
+        pts = np.array([(lm["intrinsic_end"], o - iw / 2), (lm["mcp"], o - iw / 2), (lm["hood_end"], e + gap),
+                        (fused - 2 * gap, e + gap), (fused, e), (junction, e), (junction, e + iw + gap),
+                        (lm["hood_end"], e + iw + gap), (lm["mcp"], o + iw / 2), (lm["intrinsic_end"], o + iw / 2)])
+        pts = pts * (1, sign)
+        return pts if sign > 0 else pts[::-1]
 
     # the hood is widest at the MCP (sagittal bands reaching the volar plate) and narrows
     # distal to it to the lateral bands' outer edges over the proximal phalanx
@@ -200,12 +210,17 @@ def geometry_problems(anatomy, geometry) -> list[str]:
     """What is wrong with a pattern geometry on this anatomy (empty: nothing); checked at config load."""
     g, lm = geometry, landmarks(anatomy, geometry)
     rules = [(lm["edc_end"] < lm["hood_start"], "edc_start must exceed hood_proximal"),
-             (lm["intrinsic_end"] < lm["hood_start"], "intrinsic_start must exceed hood_proximal"),
              (lm["hood_end"] < lm["cs_start"], "the central slip must start distal to the hood"),
              (lm["hood_end"] < lm["pip"] < lm["ts_start"], "need hood end < PIP < terminal slip start"),
              (lm["ts_end"] < lm["tip"], "the terminal slip must end on the distal phalanx"),
-             (g.intrinsic_offset + g.intrinsic_width / 2 <= g.hood_half_width,
-              "FPI/LUM must join within the hood"),
+             (g.intrinsic_offset - g.intrinsic_width / 2 >= g.hood_half_width + g.intrinsic_clearance,
+              "FPI/LUM must pass the MCP volar of the hood's edge (intrinsic_offset - intrinsic_width / 2 >= "
+              "hood_half_width + intrinsic_clearance)"),
+             (lm["hood_end"] + 2 * g.intrinsic_clearance <= lm["intrinsic_junction"] - g.intrinsic_fusion
+              and lm["intrinsic_junction"] <= lm["pip"] - RETINACULAR_HALF,
+              "the intrinsic tendons must join the lateral bands between the hood end and the retinacular "
+              "ligaments at the PIP (hood_distal + 2 intrinsic_clearance + intrinsic_fusion <= intrinsic_junction "
+              "<= PIP - 3 mm)"),
              (g.lateral_band_offset + g.lateral_band_width / 2 <= g.hood_half_width,
               "lateral bands must leave within the hood")]
     bad = [msg for ok, msg in rules if not ok]
@@ -402,12 +417,15 @@ def _node_sets(pattern2, quads, region, anatomy, geometry, size, layers):
     inr = {name: member[:, i] for i, name in enumerate(REGIONS)}
     near = lambda x0: np.abs(x - x0) <= tol  # noqa: E731
     third = (lm["pip"] - lm["mcp"]) / 3
-    shaft = (x >= lm["mcp"] + third - tol) & (x <= lm["pip"] - third + tol) & inr["lateral_bands"]
+    # the lateral bands themselves, not the intrinsic tendons running beside them over the phalanx
+    bands = inr["lateral_bands"] & (np.abs(s) <= g.lateral_band_offset + g.lateral_band_width / 2 + tol)
+    shaft = (x >= lm["mcp"] + third - tol) & (x <= lm["pip"] - third + tol) & bands
     surface = {
         "radial_adhesion": shaft & (s > 0),
         "ulnar_adhesion": shaft & (s < 0),
         "joint_capsule": ((inr["central_band"] | inr["central_slip"])
                           & (np.abs(x - lm["pip"]) <= CAPSULE_HALF + tol)),
+        "retinacular_ligaments": bands & (np.abs(x - lm["pip"]) <= RETINACULAR_HALF + tol),
         "central_slip_insertion": inr["central_slip"] & (x >= lm["cs_end"] - INSERTION_BAND - tol),
         "terminal_slip_insertion": inr["terminal_slip"] & (x >= lm["ts_end"] - INSERTION_BAND - tol),
         # the sagittal bands reach the volar plate at the MCP level, not over the proximal phalanx

@@ -79,8 +79,9 @@ ERRORS = [
              "study.cases[0].muscles.EDC", "exactly one"),
     Expected("anatomy.pip.upper_deg=-20", "anatomy.pip.upper_deg", "greater than lower_deg"),
     # a pattern the mesh cannot be built from fails at load, not as a traceback from the mesher
-    Expected("fem.geometry.intrinsic_offset_mm=23.5", "fem.geometry", "FPI/LUM must join within the hood"),
-    Expected("fem.geometry.hood_half_width_mm=26", "fem.geometry", "wraps past the volar midline"),
+    Expected("fem.geometry.intrinsic_offset_mm=20", "fem.geometry", "FPI/LUM must pass the MCP volar of the hood"),
+    Expected("fem.geometry.intrinsic_junction_mm=14", "fem.geometry", "must join the lateral bands between"),
+    Expected("fem.geometry.intrinsic_offset_mm=24", "fem.geometry", "wraps past the volar midline"),
 ]
 
 

@@ -36,16 +36,63 @@ def test_spring_derivatives_are_exact(iso_config):
     s = _one_spring()
     R, p = poses["proximal"]
     x = R @ s.anchor[0] + p + np.array([0.0004, -0.0007, 0.0011])
+    _assert_exact_derivatives(x, poses, s)
+
+
+def _assert_exact_derivatives(x, poses, s):
+    """Force = -dE/dx and Hessian = -dF/dx of one spring at x, against central differences."""
     t = spring_terms(x[None], poses, s)
+    assert t.tension[0] > 0
     h = 1e-9
     for i in range(3):
         dx = np.zeros(3)
         dx[i] = h
         e_plus = spring_terms((x + dx)[None], poses, s)
         e_minus = spring_terms((x - dx)[None], poses, s)
-        assert -(e_plus.energy - e_minus.energy) / (2 * h) == pytest.approx(t.force[0, i], rel=1e-6)
+        assert -(e_plus.energy - e_minus.energy) / (2 * h) == pytest.approx(t.force[0, i], rel=1e-6, abs=1e-12)
         fd = -(e_plus.force[0] - e_minus.force[0]) / (2 * h)
         assert fd == pytest.approx(t.hessian[0][:, i], rel=1e-5, abs=1e-6)
+
+
+def _gliding_spring(track: bool, k=100.0):
+    """One spring of a ``glide`` (anchor on the proximal phalanx's axis) or ``track`` (anchor on its
+    surface, 4 mm dorsal) group, as build_springs makes them: the anchor follows the node along x."""
+    anchor = [0.01, 0.0, 0.004] if track else [0.01, 0.0, 0.0]
+    rest = 0.0003 if track else 0.0043
+    return SpringSet(groups=("g",), group=np.array([0]), node=np.array([0]), bone=np.array([1]),
+                     anchor=np.array([anchor]), rest_length=np.array([rest]), stiffness=np.array([k]),
+                     glide=np.array([True]))
+
+
+@pytest.mark.parametrize("track", [False, True], ids=["glide", "track"])
+def test_gliding_anchor_lets_the_node_slide_along_the_bone(iso_config, track):
+    poses = _poses(iso_config.anatomy, (0.3, 0.4, 0.0))
+    s = _gliding_spring(track)
+    R, p = poses["proximal"]
+    at_rest = R @ np.array([0.01, 0.0, 0.0043]) + p        # 4.3 mm dorsal of the axis: rest length
+    for along in (0.0, 0.008, -0.005):                       # sliding along the bone: no force
+        t = spring_terms((at_rest + along * R[:, 0])[None], poses, s)
+        assert t.tension[0] == pytest.approx(0.0, abs=1e-12), along
+    lifted = spring_terms((at_rest + 0.0005 * R[:, 2] + 0.006 * R[:, 0])[None], poses, s)
+    assert lifted.tension[0] == pytest.approx(100.0 * 0.0005, rel=1e-9)    # lift-off resisted
+    assert abs(lifted.force[0] @ R[:, 0]) < 1e-12                            # never along the bone
+    # round the bone (same distance from the axis): free for glide, resisted for track
+    phi = 0.3
+    around = R @ np.array([0.015, 0.0043 * np.sin(phi), 0.0043 * np.cos(phi)]) + p
+    t = spring_terms(around[None], poses, s)
+    if track:
+        assert t.tension[0] > 100.0 * (2 * 0.0043 * np.sin(phi / 2) - 0.0003) * 0.5
+    else:
+        assert t.tension[0] == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("track", [False, True], ids=["glide", "track"])
+def test_gliding_spring_derivatives_are_exact(iso_config, track):
+    poses = _poses(iso_config.anatomy, (0.2, 0.5, 0.1))
+    s = _gliding_spring(track)
+    R, p = poses["proximal"]
+    x = R @ np.array([0.012, 0.0009, 0.0049]) + p            # lifted and off to the side: stretched
+    _assert_exact_derivatives(x, poses, s)
 
 
 def test_contact_derivatives_are_exact(iso_config):

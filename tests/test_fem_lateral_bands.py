@@ -1,10 +1,12 @@
 """Where the lateral bands cross the flexed PIP (nominal apparatus, fingertip posture of seed 001 section 2.5).
 
 In a healthy finger the lateral bands glide volarly as the PIP flexes but stay dorsal to its
-flexion axis (held by the triangular ligament over the middle phalanx); lying volar to the
+flexion axis (held by the triangular and transverse retinacular ligaments); lying volar to the
 axis is the boutonniere position, in which they stop extending the DIP. The DIP extension
 moment of the apparatus depends on it: what the lateral bands carry is all that reaches the
-terminal slip.
+terminal slip. In the model the ``retinacular_ligaments`` spring group (``track`` anchors on the
+middle phalanx) holds them; without it they slide round the frictionless proximal-phalanx
+capsule to below the axis.
 """
 from __future__ import annotations
 
@@ -18,16 +20,20 @@ VALIDATE = os.path.join(ROOT, "configs", "validate_fingertip.yaml")
 POSTURE = {"mcp": 0.0, "pip": np.radians(45.0), "dip": np.radians(30.0)}
 
 
-@pytest.fixture(scope="module")
-def unloaded():
+def _solve_unloaded(overrides=()):
     import cosim
     from fem.model import build_fe_model
     from fem.solve import solve_posture
-    cfg = cosim.load_config(VALIDATE)
+    cfg = cosim.load_config(VALIDATE, overrides=list(overrides))
     model = build_fe_model(cfg.anatomy, cfg.fem)
     sol = solve_posture(model, POSTURE, {})
     assert sol.converged, sol.message
     return cfg, model, sol.u_unloaded
+
+
+@pytest.fixture(scope="module")
+def unloaded():
+    return _solve_unloaded()
 
 
 def _band_heights(cfg, model, u):
@@ -67,14 +73,16 @@ def test_lateral_bands_lie_dorsal_to_the_pip_axis_at_rest_posture(unloaded):
     assert np.all(z > 0.0005), z
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "known limitation: nothing holds the lateral bands dorsally at the flexed PIP (no triangular "
-    "ligament, frictionless contact on the round proximal-phalanx capsule); unloaded at PIP 45 / "
-    "DIP 30 deg the radial band slides round from 73 to 110-120 deg from the dorsal midline, "
-    "both bands lie 2.5-3.1 mm volar to the PIP axis, and they pass only about 0.24 N of a "
-    "3.47 N EDC load on to the terminal slip (DIP moment -0.9 mN m)"))
 def test_lateral_bands_stay_dorsal_to_the_pip_axis_when_flexed(unloaded):
     cfg, model, u = unloaded
     heights = _band_heights(cfg, model, u)
     for side, h in heights.items():
         assert np.all(h > 0.0), f"{side} lateral band volar to the PIP axis: {np.round(1e3 * h, 2)} mm"
+
+
+def test_without_retinacular_ligaments_the_bands_slide_volar_of_the_pip_axis():
+    """The restraint is what keeps them dorsal (measured 2.4-3.2 mm volar without it)."""
+    cfg, model, u = _solve_unloaded(["fem.springs.retinacular_ligaments.enabled=false"])
+    heights = _band_heights(cfg, model, u)
+    for side, h in heights.items():
+        assert np.all(h < -0.001), f"{side}: {np.round(1e3 * h, 2)} mm"

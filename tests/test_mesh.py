@@ -146,6 +146,12 @@ def test_node_sets_are_nonempty_and_on_the_right_side(any_mesh, iso_config):
     for name in ("radial_adhesion", "ulnar_adhesion"):
         assert np.all((x[sets[name]] > lm["mcp"] + third - 1e-9) & (x[sets[name]] < lm["pip"] - third + 1e-9))
     assert np.all(np.abs(x[sets["joint_capsule"]] - lm["pip"]) <= 0.003 + 1e-9)
+    # retinacular ligaments and adhesions hold the lateral bands, not the intrinsic tendons beside them
+    band = g.lateral_band_offset + g.lateral_band_width / 2 + 1e-9
+    assert np.all(np.abs(x[sets["retinacular_ligaments"]] - lm["pip"]) <= 0.003 + 1e-9)
+    for name in ("retinacular_ligaments", "radial_adhesion", "ulnar_adhesion"):
+        assert np.all(np.abs(s[sets[name]]) <= band), name
+    assert np.any(s[sets["retinacular_ligaments"]] > 0) and np.any(s[sets["retinacular_ligaments"]] < 0)
     for name, end in (("central_slip_insertion", "cs_end"), ("terminal_slip_insertion", "ts_end")):
         assert np.all((x[sets[name]] <= lm[end] + 1e-9) & (x[sets[name]] >= lm[end] - 0.002 - 1e-9)), name
     assert np.all(np.abs(s[sets["sagittal_band_anchor"]]) >= g.hood_half_width - SAGITTAL_ANCHOR - 1e-9)
@@ -225,9 +231,10 @@ def test_bad_geometry_is_a_value_error(iso_config):
     with pytest.raises(ValueError, match="edc_start"):
         build_apparatus_mesh(iso_config.anatomy, with_geometry(fem, edc_start=0.004))
     with pytest.raises(ValueError, match="volar midline"):
-        build_apparatus_mesh(iso_config.anatomy, with_geometry(fem, hood_half_width=0.026))  # > pi (7.5 + 0.3) mm
+        build_apparatus_mesh(iso_config.anatomy, with_geometry(fem, intrinsic_offset=0.024))  # 25.5 > pi (7.5 + 0.3) mm
     # a hood reaching past the middle third of the proximal phalanx leaves no lateral band there
     # (narrow enough not to wrap past the volar midline of the thinner proximal phalanx)
-    narrow = with_geometry(fem, hood_distal=0.030, hood_half_width=0.012, intrinsic_offset=0.0105)
+    narrow = with_geometry(fem, hood_distal=0.030, hood_half_width=0.011, intrinsic_offset=0.0135,
+                           intrinsic_junction=0.038)
     with pytest.raises(ValueError, match="radial_adhesion"):
         build_apparatus_mesh(iso_config.anatomy, with_mesh(narrow, size=COARSE))
