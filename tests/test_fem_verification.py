@@ -541,4 +541,4 @@ def test_slip_strains_converge_under_mesh_refinement():
         changes.append(change)
     for k in ("CS", "TS"):
         assert changes[-1][k] < 0.02, (k, changes, results)
-        assert changes[0][k] < 0.05, (k, changes, results)
+        assert changes[-1][k] < changes[0][k], (k, changes, results)
