@@ -257,10 +257,10 @@ fem:
     ulnar_adhesion: {stiffness_N_per_mm: 5.0, anchor: glide}
     joint_capsule: {stiffness_N_per_mm: 10.0}
     # Transverse retinacular and triangular ligaments: hold the lateral bands at their place
-    # round the PIP (lateral band nodes within 3 mm of it, on the middle phalanx) while they
-    # glide along it. Without them the bands slide round the frictionless proximal-phalanx
-    # capsule to 2.5-3 mm volar of the PIP axis at PIP 45 deg (a boutonniere position; the
-    # test tests/test_fem_lateral_bands.py) and flex the PIP. 150 N/mm assumed (stiff: a
+    # round the PIP (lateral band nodes within 3 mm of it, anchored to the middle phalanx)
+    # while they glide along it. Without them the bands slide round the frictionless
+    # proximal-phalanx capsule to 3.1-3.8 mm volar of the PIP axis at PIP 45 deg (a
+    # boutonniere position; tests/test_fem_lateral_bands.py) and flex the PIP. 150 N/mm assumed (stiff: a
     # ligament, not loose tissue); 50 N/mm: fingertip errors EDC/EI/FPI/LUM 17.7/1.5/6.9/42.3 %
     # against 17.9/1.7/2.7/39.8 % (1.0 mm mesh).
     retinacular_ligaments: {stiffness_N_per_mm: 150.0, anchor: track}
@@ -268,14 +268,14 @@ fem:
     terminal_slip_insertion: {stiffness_N_per_mm: 500.0, anchor: node}
     # The sagittal bands end on the volar plate, which is attached firmly to the base of the
     # proximal phalanx (and only loosely to the metacarpal neck): anchored there, the hood
-    # moves with the proximal phalanx. A hood free to glide (anchor glide or track on the
-    # metacarpal) brings every fingertip force within 25 % (1.0 mm mesh, EDC/EI/FPI/LUM
-    # 22.6/7.4/23.5/20.6 % with track) but makes the central slip shorten under the EDC load
-    # at flexed postures (posture 3 / 5 / 8: -0.60 / -0.34 / -0.05 % against the measured
-    # +1.3-4.4 %), so it is not used. Measured with the rest of this model (fingertip errors,
-    # 1.0 mm mesh; CS strain at postures 3 / 5 / 8, 1.5 mm): 20 N/mm 15.0/1.7/2.8/40.2 %,
-    # 0.82/0.91/0.96 %; 10 N/mm 24.2/9.3/1.2/37.8 %; 5 N/mm 32.4/18.8/5.3/35.5 %, 1.04/1.13/
-    # 1.17 %; 20 N/mm with 1 / 2 mm slack 24.5/9.4/2.1/40.0 %, 36.0/23.1/3.1/40.3 %.
+    # moves with the proximal phalanx. A hood free to glide on the metacarpal head (anchor
+    # track, bone metacarpal) raises the intrinsics' fingertip forces (errors EDC/EI/FPI/LUM
+    # 33.0/19.8/23.4/22.6 %; with lateral bands 5.0 / 3.0 mm and a 4 mm central band, 1.0 mm
+    # mesh, 22.6/7.4/23.5/20.6 %) but the central slip then hardly stretches or shortens under
+    # the EDC load at flexed postures (Eq. 1 strain at postures 3 / 5 / 8: -0.02 / 0.17 / 0.37 %;
+    # -0.60 / -0.34 / -0.05 % with those bands) where Lee et al. 2008 measured +1.3-4.4 %: not
+    # used. Bonded here at 20 N/mm: 17.2/0.9/2.8/39.8 %, CS 0.80 / 0.86 / 0.89 %; at 5 N/mm
+    # 36.7/24.0/3.9/35.6 %, CS 1.03 / 1.11 / 1.14 % (softer trades the EDC force for LUM's).
     sagittal_band_anchor: {stiffness_N_per_mm: 20.0, anchor: node, bone: proximal}
   # Frictionless penalty contact on the bone capsules, per mm^2 of the sheet's bone side (each
   # node gets it times its tributary area): the penetration and the smoothed contact surface

@@ -35,17 +35,18 @@ class ApparatusGeometry:
 
     Defaults: index-finger extensor anatomy at the scale of the An et al. 1983
     segments, assumed from descriptions of the apparatus (Garcia-Elias et al. 1991;
-    Schultz et al. 1981) since the reference study's MRI mesh is not public.
+    Schultz et al. 1981) since the reference study's MRI mesh is not public; the hood and
+    intrinsic arcs suit a 7.5 mm metacarpal head (``configs/finger.yaml``).
     """
 
     edc_start: float = setting(Number("mm", gt=0), 0.025, doc="EDC tendon end, proximal to the MCP centre")
     edc_width: float = setting(Number("mm", gt=0), 0.007, doc="EDC tendon width")
     hood_proximal: float = setting(Number("mm", ge=0), 0.006, doc="hood (sagittal band) start, proximal to the MCP")
     hood_distal: float = setting(Number("mm", gt=0), 0.012, doc="hood end, distal to the MCP")
-    hood_half_width: float = setting(Number("mm", gt=0), 0.013, doc="hood half width (arc from the midline)")
-    intrinsic_start: float = setting(Number("mm", gt=0), 0.018, doc="FPI/LUM tendon ends, proximal to the MCP")
+    hood_half_width: float = setting(Number("mm", gt=0), 0.019, doc="hood half width (arc from the midline)")
+    intrinsic_start: float = setting(Number("mm", gt=0), 0.010, doc="FPI/LUM tendon ends, proximal to the MCP")
     intrinsic_width: float = setting(Number("mm", gt=0), 0.003, doc="FPI and LUM tendon widths")
-    intrinsic_offset: float = setting(Number("mm", gt=0), 0.0105, doc="arc of the FPI (ulnar) and LUM (radial) "
+    intrinsic_offset: float = setting(Number("mm", gt=0), 0.022, doc="arc of the FPI (ulnar) and LUM (radial) "
                                       "tendon centre lines from the midline, up to the MCP")
     intrinsic_junction: float = setting(Number("mm", gt=0), 0.030, doc="distal end of the FPI/LUM tendons, "
                                         "distal to the MCP: they run volar of the hood's edge past the MCP, "
@@ -86,7 +87,10 @@ class SpringGroupConfig:
                           "sliding); node: anchored at the node's rest position, rest length 0 (a bonded "
                           "insertion); glide: anchored on the bone axis level with the node and sliding "
                           "with it, rest length = the node's distance from the axis (pulls on lift-off "
-                          "only, the apparatus glides freely along and around the bone)")
+                          "only, the apparatus glides freely along and around the bone); track: anchored "
+                          "on the bone surface at the node's rest angle and sliding with it along the "
+                          "bone, rest length = the initial gap (pulls on lift-off or sliding round the "
+                          "bone, free along it)")
     bone: str | None = setting(Text(SEGMENTS), None, optional=True, doc="bone the anchors are fixed to; "
                                "null: the group's anatomical default (fem.springs.GROUP_BONE)")
     slack: float = setting(Number("mm", ge=0), 0.0, doc="free length added to the rest length: the spring "

@@ -11,7 +11,12 @@ bone's axis level with the node, moving with it along the bone: L0 is the
 node's rest distance from the axis, so the spring resists lift-off only and
 lets the apparatus glide along and around the bone (an adhesion that
 "prevents separation", section 2.1 of the reference study, without the
-shear stiffness of a bonded patch). A group's ``slack`` is added to L0: the
+shear stiffness of a bonded patch). A ``track`` anchor is the surface point
+under the node at rest, moving with it along the bone (L0 the initial gap):
+it resists lift-off and sliding round the bone but not gliding along it (a
+retinacular ligament keeping a band in its place round a joint). Both follow
+the node along the axis of their bone's frame, extended past the bone's ends
+for nodes beyond them. A group's ``slack`` is added to L0: the
 spring engages only once its node has moved that far from the anchor, as
 loose connective tissue lets the apparatus glide before it tightens. A
 group's ``bone`` overrides its anatomical default (:data:`GROUP_BONE`).
@@ -55,7 +60,7 @@ class SpringSet:
     anchor: np.ndarray          # (S, 3) anchor point in the bone frame
     rest_length: np.ndarray     # (S,)
     stiffness: np.ndarray       # (S,)
-    glide: np.ndarray | None = None   # (S,) bool: anchor slides with the node along the bone axis
+    glide: np.ndarray | None = None   # (S,) bool: anchor follows the node along the bone axis (glide, track)
 
     def __post_init__(self):
         if self.glide is None:
@@ -115,14 +120,14 @@ def spring_terms(x_nodes: np.ndarray, poses: dict, springs: SpringSet) -> Spring
     """Energy, node forces and Hessian blocks of all springs for node positions ``x_nodes`` (S, 3)."""
     S = springs.size
     anchor = np.empty((S, 3))
-    axis = np.zeros((S, 3))     # bone axis of glide springs (0 for fixed anchors)
+    axis = np.zeros((S, 3))     # bone axis of glide/track springs (0 for fixed anchors)
     for b, seg in enumerate(SEGMENTS):
         sel = springs.bone == b
         if np.any(sel):
             R, p = poses[seg]
             anchor[sel] = springs.anchor[sel] @ R.T + p
             axis[sel & springs.glide] = R[:, 0]
-    # a glide anchor follows its node along the axis: d has no axial part, and the Hessian
+    # a glide/track anchor follows its node along the axis: d has no axial part, and the Hessian
     # below holds with the identity replaced by the projection across the axis, P = I - a a^T
     anchor += axis * np.einsum("ij,ij->i", x_nodes - anchor, axis)[:, None]
     d = x_nodes - anchor

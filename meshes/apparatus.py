@@ -11,8 +11,11 @@ Flat pattern ``(x, s)``: ``x`` is the world x (metacarpal frame) at the rest
 posture, where the finger is straight along world x (MCP centre at the
 metacarpal length, PIP and DIP further by the proximal and middle lengths);
 ``s`` is arc length from the dorsal midline, positive radial (+y). Index finger
-topology: EDC tendon -> hood (sagittal band) <- FPI (ulnar) and LUM (radial)
-tendons; from the hood's distal edge the central band runs to the central slip
+topology: EDC tendon -> hood (sagittal band); the FPI (ulnar) and LUM (radial)
+tendons pass the MCP volar of the hood's edge, run beside the lateral bands over
+the proximal phalanx and merge into their outer edges at ``intrinsic_junction``
+(the lumbrical and interosseus join the lateral bands, not the sagittal bands);
+from the hood's distal edge the central band runs to the central slip
 (inserting distal to the PIP) and the two lateral bands run beside it at
 ``±lateral_band_offset`` (straight from the hood to the PIP, an assumption: the
 defaults give no other offset) and converge linearly over the middle phalanx
@@ -36,9 +39,11 @@ layers. Hexahedra are ordered as skfem's ``ElementHex1`` reference nodes, so
 Node sets (indices into ``points``): ``EDC_end``, ``FPI_end``, ``LUM_end``: the proximal
 end face of each tendon, all layers (tendon loads). Bone side (layer 0) only:
 ``inner_surface`` (contact); the spring groups of ``fem.config.SPRING_GROUPS``:
-``radial_adhesion`` / ``ulnar_adhesion`` (lateral band nodes over the middle third of the
-proximal phalanx, s > 0 / s < 0), ``joint_capsule`` (central band/slip nodes within
-``CAPSULE_HALF`` of the PIP centre), ``central_slip_insertion`` / ``terminal_slip_insertion``
+``radial_adhesion`` / ``ulnar_adhesion`` (lateral band nodes, not the intrinsic tendons
+beside them, over the middle third of the proximal phalanx, s > 0 / s < 0), ``joint_capsule``
+(central band/slip nodes within ``CAPSULE_HALF`` of the PIP centre), ``retinacular_ligaments``
+(lateral band nodes within ``RETINACULAR_HALF`` of the PIP centre, on both sides of it; their
+anchors are on the middle phalanx), ``central_slip_insertion`` / ``terminal_slip_insertion``
 (slip nodes within ``INSERTION_BAND`` proximal of the insertion line), ``sagittal_band_anchor``
 (hood nodes with |s| within ``SAGITTAL_ANCHOR`` of ``hood_half_width``, at or proximal to
 the MCP centre); and, for the slip

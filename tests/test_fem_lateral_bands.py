@@ -81,7 +81,7 @@ def test_lateral_bands_stay_dorsal_to_the_pip_axis_when_flexed(unloaded):
 
 
 def test_without_retinacular_ligaments_the_bands_slide_volar_of_the_pip_axis():
-    """The restraint is what keeps them dorsal (measured 2.4-3.2 mm volar without it)."""
+    """The restraint is what keeps them dorsal (measured 3.1-3.8 mm volar without it)."""
     cfg, model, u = _solve_unloaded(["fem.springs.retinacular_ligaments.enabled=false"])
     heights = _band_heights(cfg, model, u)
     for side, h in heights.items():

@@ -467,8 +467,9 @@ def test_tension_only_springs_carry_nothing_in_compression(coarse):
     assert slack.sum() >= 10, slack.sum()          # some are slack, so the check is not vacuous
     assert np.all(st.tension[slack] == 0) and not st.force[slack].any() and not st.hessian[slack].any()
 
-    # forced compression: every surface-anchored spring (rest length = gap > 0) at half its rest
-    # length, on the line to its anchor, at a posture; bonded ones (rest length 0) cannot shorten
+    # forced compression: every spring with a rest length (surface/track: the gap; glide: the distance
+    # from the bone axis) at half its rest length, on the line to its anchor, at a posture; bonded
+    # ones (rest length 0) cannot shorten
     poses = segment_poses(model.anatomy, MILD)
     surf = s.rest_length > 0
     assert surf.sum() > 0 and np.all(s.rest_length[~surf] == 0)
