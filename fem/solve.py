@@ -298,7 +298,7 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     neighbour's, to solver tolerance.
     """
     shape = model.mesh.points.shape
-    if warm is not None and (warm.unloaded.shape != shape or (warm.loaded is not None and warm.loaded.shape != shape)):
+    if warm is not None and any(a is not None and a.shape != shape for a in (warm.unloaded, warm.loaded)):
         raise ValueError("the warm guess is of another mesh")
     loaded_guess = warm.loaded if warm is not None else None
     if unloaded is not None:

@@ -60,11 +60,12 @@ class SpringSet:
     anchor: np.ndarray          # (S, 3) anchor point in the bone frame
     rest_length: np.ndarray     # (S,)
     stiffness: np.ndarray       # (S,)
-    glide: np.ndarray | None = None   # (S,) bool: anchor follows the node along the bone axis (glide, track)
+    follow_axis: np.ndarray | None = None   # (S,) bool: the anchor follows the node along the bone axis
+                                            # (glide and track anchors); None: no spring does
 
     def __post_init__(self):
-        if self.glide is None:
-            object.__setattr__(self, "glide", np.zeros(len(self.node), bool))
+        if self.follow_axis is None:
+            object.__setattr__(self, "follow_axis", np.zeros(len(self.node), bool))
 
     @property
     def size(self) -> int:
@@ -75,7 +76,7 @@ def build_springs(anatomy: Anatomy, springs_cfg: dict, node_sets: dict, rest_poi
                   rest_poses: dict, node_area: np.ndarray | None = None) -> SpringSet:
     """Springs of every enabled group; a group's stiffness is shared by its nodes in proportion
     to ``node_area`` (N,) (module docstring), equally if it is ``None``."""
-    groups, group, node, bone, anchor, rest, stiff, glide = [], [], [], [], [], [], [], []
+    groups, group, node, bone, anchor, rest, stiff, follow = [], [], [], [], [], [], [], []
     for name, cfg in springs_cfg.items():
         if not cfg.enabled:
             continue
@@ -100,11 +101,11 @@ def build_springs(anatomy: Anatomy, springs_cfg: dict, node_sets: dict, rest_poi
         rest += list(np.linalg.norm(y - surface, axis=1) + cfg.slack)
         share = np.ones(len(nodes)) if node_area is None else np.asarray(node_area)[nodes]
         stiff += list(cfg.stiffness * share / share.sum())
-        glide += [cfg.anchor in ("glide", "track")] * len(nodes)
+        follow += [cfg.anchor in ("glide", "track")] * len(nodes)
     return SpringSet(groups=tuple(groups), group=np.array(group, int), node=np.array(node, int),
                      bone=np.array(bone, int), anchor=np.array(anchor, float).reshape(-1, 3),
                      rest_length=np.array(rest, float), stiffness=np.array(stiff, float),
-                     glide=np.array(glide, bool))
+                     follow_axis=np.array(follow, bool))
 
 
 @dataclass
@@ -126,7 +127,7 @@ def spring_terms(x_nodes: np.ndarray, poses: dict, springs: SpringSet) -> Spring
         if np.any(sel):
             R, p = poses[seg]
             anchor[sel] = springs.anchor[sel] @ R.T + p
-            axis[sel & springs.glide] = R[:, 0]
+            axis[sel & springs.follow_axis] = R[:, 0]
     # a glide/track anchor follows its node along the axis: d has no axial part, and the Hessian
     # below holds with the identity replaced by the projection across the axis, P = I - a a^T
     anchor += axis * np.einsum("ij,ij->i", x_nodes - anchor, axis)[:, None]

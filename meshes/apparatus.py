@@ -225,7 +225,7 @@ def geometry_problems(anatomy, geometry) -> list[str]:
               and lm["intrinsic_junction"] <= lm["pip"] - RETINACULAR_HALF,
               "the intrinsic tendons must join the lateral bands between the hood end and the retinacular "
               "ligaments at the PIP (hood_distal + 2 intrinsic_clearance + intrinsic_fusion <= intrinsic_junction "
-              "<= PIP - 3 mm)"),
+              f"<= PIP - {RETINACULAR_HALF * 1e3:g} mm)"),
              (g.lateral_band_offset + g.lateral_band_width / 2 <= g.hood_half_width,
               "lateral bands must leave within the hood")]
     bad = [msg for ok, msg in rules if not ok]

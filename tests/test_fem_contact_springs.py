@@ -61,7 +61,7 @@ def _gliding_spring(track: bool, k=100.0):
     rest = 0.0003 if track else 0.0043
     return SpringSet(groups=("g",), group=np.array([0]), node=np.array([0]), bone=np.array([1]),
                      anchor=np.array([anchor]), rest_length=np.array([rest]), stiffness=np.array([k]),
-                     glide=np.array([True]))
+                     follow_axis=np.array([True]))
 
 
 @pytest.mark.parametrize("track", [False, True], ids=["glide", "track"])

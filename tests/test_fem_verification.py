@@ -477,7 +477,7 @@ def test_tension_only_springs_carry_nothing_in_compression(coarse):
     e = (x[s.node] - anchors) / np.maximum(length, 1e-15)[:, None]
     sub = SpringSet(groups=s.groups, group=s.group[surf], node=s.node[surf], bone=s.bone[surf],
                     anchor=s.anchor[surf], rest_length=s.rest_length[surf], stiffness=s.stiffness[surf],
-                    glide=s.glide[surf])
+                    follow_axis=s.follow_axis[surf])
     pushed = spring_terms(anchors[surf] + 0.5 * s.rest_length[surf, None] * e[surf], poses, sub)
     assert pushed.energy == 0.0 and not pushed.force.any() and not pushed.tension.any()
     assert not pushed.hessian.any()

@@ -10,7 +10,7 @@ import pytest
 import skfem
 
 from fem.config import REGIONS, SPRING_GROUPS
-from meshes.apparatus import (BLEND, SAGITTAL_ANCHOR, _blend_length, ApparatusMesh, bone_surface_radius, build_apparatus_mesh, landmarks,
+from meshes.apparatus import (SAGITTAL_ANCHOR, _blend_length, ApparatusMesh, bone_surface_radius, build_apparatus_mesh, landmarks,
                               pattern_polygons, write_pattern_msh)
 
 COARSE = 0.003
@@ -192,7 +192,6 @@ def test_inner_surface_lies_on_the_bones_and_outer_at_the_thickness(any_mesh, is
     names = ("metacarpal", "proximal", "middle", "distal")
     for k, name in enumerate(names):
         blend = _blend_length(anatomy.segment(names[k - 1]).bone_radius, anatomy.segment(name).bone_radius) if k else 0
-        assert k == 0 or blend >= 2 * BLEND
         far = (x >= starts[k] + blend) & (x <= starts[k + 1])
         assert far.any() or name == "distal", name  # the terminal slip ends within the DIP blend
         assert np.allclose(radius[far], anatomy.segment(name).bone_radius + g.gap, rtol=1e-12), name

@@ -72,11 +72,11 @@ def run(cfg, out_dir: str, progress=None, warm_start=None, plots: bool = True) -
         rec = posture_record(model, sol, named.name)
         if named.name in measured:
             rec["measured_percent"] = {k: {"mean": m, "sd": s} for k, (m, s) in measured[named.name].items()}
+        if guess is not None:
+            rec["warm_start"] = True
         write_json(os.path.join(out_dir, "cases", f"{named.name}.json"), rec)
         if study.write_fields:
             write_fields(model, sol, os.path.join(out_dir, "fields"), named.name)
-        if guess is not None:
-            rec["warm_start"] = True
         cases.append(rec)
         if progress:
             progress(i + 1, len(study.postures), named.name)

@@ -11,7 +11,7 @@ import itertools
 import json
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Mapping
 
 from ..config import apply_overrides, config_hash, load_config, load_raw
 from .spec import Axis, SweepSpec, base_value

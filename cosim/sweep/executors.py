@@ -12,12 +12,12 @@ by case id (FMPy sweep style).
 from __future__ import annotations
 
 import concurrent.futures as cf
+import copy
 import difflib
 import logging
 import multiprocessing
 import os
 from contextlib import contextmanager
-import copy
 from typing import Callable, Iterable, Iterator
 
 from ..errors import ConfigError, ConfigProblem

@@ -49,6 +49,7 @@ def run_sweep(spec_path: str, out_dir: str, *, executor: str = "local", workers:
         raise ConfigError(ConfigProblem("--output", out_dir, f"already holds {len(present)} case records of "
                                         "this sweep", "--resume to continue, or a new folder"))
     finished = store.finished() & ids if resume else set()
+    stored: dict = {}   # case id -> its stored FE solutions (warm-started resume)
     if spec.warm_start and finished:  # a finished case whose solutions are lost runs again (its chain needs them)
         stored = {cid: w for cid in finished if (w := store.get_warm(cid)) is not None}
         if len(stored) < len(finished):
@@ -65,7 +66,7 @@ def run_sweep(spec_path: str, out_dir: str, *, executor: str = "local", workers:
     start = time.perf_counter()
     if spec.warm_start:  # the whole plan: finished cases put their stored solutions into the warm starts
         tasks = plan(cases, True)
-        restore = stored.get if finished else None
+        restore = stored.get if stored else None
     else:
         tasks, restore = plan(todo, False), None
     for record, warm in run(tasks, workers=workers, warm_start=spec.warm_start, scheduler=scheduler,

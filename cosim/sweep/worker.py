@@ -61,8 +61,8 @@ def run_case(case: Case, warm: WarmStart | None = None) -> dict:
             record["warm_start"] = warm.used > used
         record["results"] = {c.get("name", str(i)): c for i, c in enumerate(summary.get("cases", []))}
         record["status"], record["reason"] = _status(summary)
-        its = [c["newton_iterations"] if "newton_iterations" in c else c.get("fe", {}).get("newton_iterations")
-               for c in summary.get("cases", [])]
+        # per case: an FE study's own count, or a cosimulation's FE totals
+        its = [c.get("newton_iterations", c.get("fe", {}).get("newton_iterations")) for c in summary.get("cases", [])]
         its = [i for i in its if i is not None]
         record["newton_iterations"] = int(sum(its)) if its else None
     except Exception as exc:  # noqa: BLE001 - whatever a case raises stays in its record; the sweep goes on
