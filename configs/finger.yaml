@@ -231,8 +231,22 @@ fem:
   # ends 10 mm proximal 17.2/0.9/2.8/39.8 % (1.0 mm mesh 17.9/1.7/2.7/39.8 %, 0.75 mm
   # 18.4/2.2/4.7/41.3 %); junction 30 mm, ends 18 mm 14.6/2.2/6.4/42.7 % (1.0 mm mesh); the
   # former model (tendons joining the hood, half width 23.5 mm) 12.0/5.5/25.4/53.4 %.
+  #
+  # The lumbrical's bed: the lumbrical passes the MCP volar to the deep transverse metacarpal
+  # ligament and the volar plate, beside the flexor tendons it arises from; the interosseus
+  # passes dorsal to the ligament, on the head (Gray's Anatomy; Wheeless). Uncertain, not
+  # measured for this finger: 3.4 mm puts the lumbrical's centre line 11.0 mm volar to the MCP
+  # axis (7.5 head + 0.3 gap + 3.4 bed + 0.4 half thickness = 11.6 mm at 162 deg), the depth of
+  # the FDP tendon on the shared multibody path (wrap radius 11 mm; FDP MCP moment arm 11.1 mm,
+  # seed 002). It thins to nothing over the 12 mm of the hood distal to the MCP, over which the
+  # tendon climbs to the lateral band: the lumbrical stays volar over the base of the proximal
+  # phalanx, as on its multibody path (12 mm distal to the MCP, 8 mm volar). It changes only the
+  # LUM case. Measured validate_fingertip LUM error: bed 0 / 2 / 3 / 3.4 / 4 mm 39.8 / 29.8 /
+  # 24.8 / 22.7 / 19.6 % (bed length 12 mm); bed 3.4 mm thinning over 3 / 6 mm 26.1 / 24.3 %;
+  # 3.4 mm over 12 mm at a 1.0 / 0.75 mm mesh 22.5 / 24.1 %.
   geometry: {hood_half_width_mm: 19.0, intrinsic_offset_mm: 22.0, intrinsic_start_mm: 10.0,
-             intrinsic_junction_mm: 24.0, intrinsic_fusion_mm: 4.0, intrinsic_clearance_mm: 0.5}
+             intrinsic_junction_mm: 24.0, intrinsic_fusion_mm: 4.0, intrinsic_clearance_mm: 0.5,
+             lumbrical_bed_mm: 3.4, lumbrical_bed_length_mm: 12.0}
   # Regions: tangent moduli of Table 1 of the reference study (Qian et al. 2014).
   # Poisson ratio 0.3 and thicknesses are assumed (the study's shell thicknesses are not
   # given; extensor apparatus bands are of the order of 0.5-1 mm thick).

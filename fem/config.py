@@ -55,6 +55,14 @@ class ApparatusGeometry:
                                       "joined to its lateral band's outer edge, ending at the junction")
     intrinsic_clearance: float = setting(Number("mm", gt=0), 0.0005, doc="gap between an intrinsic tendon and "
                                          "the hood and lateral band edges it runs beside")
+    lumbrical_bed: float = setting(Number("mm", ge=0), 0.0, doc="thickness of the tissue between the lumbrical "
+                                   "(radial intrinsic) tendon and the bones at the MCP: it passes volar to the deep "
+                                   "transverse metacarpal ligament and the volar plate, the interosseus (ulnar) "
+                                   "dorsal to them, on the head. The tendon lies this far off the bone envelope "
+                                   "from its end to the MCP and rests on it there (contact surface lifted by the "
+                                   "same amount); 0: on the head like the interosseus")
+    lumbrical_bed_length: float = setting(Number("mm", gt=0), 0.006, doc="distance distal to the MCP over which "
+                                          "the bed thins to nothing (cosine), at most hood_distal")
     central_band_width: float = setting(Number("mm", gt=0), 0.005, doc="central band width")
     lateral_band_width: float = setting(Number("mm", gt=0), 0.0025, doc="lateral band width")
     lateral_band_offset: float = setting(Number("mm", gt=0), 0.0055, doc="arc of the lateral band centre lines at the PIP")

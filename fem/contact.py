@@ -73,8 +73,11 @@ def penalty_law(g: np.ndarray, penalty: float, smoothing: float = 0.0):
 
 
 def contact_terms(x: np.ndarray, poses: dict, capsules: tuple[Capsule, ...], penalty,
-                  smoothing: float = 0.0) -> ContactTerms:
+                  smoothing: float = 0.0, standoff=None) -> ContactTerms:
     """Penalty contact of nodes ``x`` (M, 3) [m] with the bone capsules at ``poses``.
+
+    ``standoff`` [m], one value or one per node (M,): tissue between a node and every bone (the
+    lumbrical's bed, ``ApparatusMesh.bed``), so that the node rests on a capsule inflated by it.
 
     ``penalty`` [N/m] is one stiffness for every node or one per node (M,) (the
     apparatus gives each node the penalty per area times its tributary area).
@@ -83,6 +86,7 @@ def contact_terms(x: np.ndarray, poses: dict, capsules: tuple[Capsule, ...], pen
     ``max_penetration`` is the largest geometric penetration g > 0 [m].
     """
     k_node = np.broadcast_to(np.asarray(penalty, dtype=float), (len(x),))
+    lift = np.broadcast_to(np.asarray(0.0 if standoff is None else standoff, dtype=float), (len(x),))
     M = len(x)
     force = np.zeros((M, 3))
     hess = np.zeros((M, 3, 3))
@@ -96,7 +100,7 @@ def contact_terms(x: np.ndarray, poses: dict, capsules: tuple[Capsule, ...], pen
         rel = y.copy()
         rel[:, 0] -= t
         d = np.linalg.norm(rel, axis=1)
-        g = cap.radius - d
+        g = cap.radius + lift - d
         hit = (g > (-0.5 * smoothing if smoothing > 0 else 0.0)) & (d > 1e-12)
         f_bone = np.zeros((M, 3))
         if np.any(hit):

@@ -59,6 +59,7 @@ class FEModel:
     capsules: tuple[Capsule, ...]
     contact_nodes: np.ndarray    # nodes checked for contact (bone side)
     contact_penalty: np.ndarray  # (M,) penalty stiffness of each contact node [N/m]
+    contact_standoff: np.ndarray  # (M,) bed between each contact node and the bones [m]
     tendon_nodes: dict           # tendon name -> node indices of its end face
 
     @property
@@ -91,6 +92,7 @@ def build_fe_model(anatomy: Anatomy, cfg: FemConfig) -> FEModel:
                    mu=np.asarray(mu), dofs=dofs, springs=springs, capsules=bone_capsules(anatomy),
                    contact_nodes=contact_nodes,
                    contact_penalty=cfg.contact.penalty_per_mm2 * mesh.node_area[contact_nodes] / _MM2,
+                   contact_standoff=np.asarray(mesh.bed[contact_nodes]),
                    tendon_nodes={t: np.asarray(mesh.node_sets[f"{t}_end"]) for t in cfg.tendons})
 
 
@@ -188,7 +190,7 @@ def potential_energy(model: FEModel, u: np.ndarray, posture: dict, load: np.ndar
     total = _svk_energy(model, u) + spring_terms(x[s.node], poses, s).energy - float(load @ u)
     if model.config.contact.enabled:
         total += contact_terms(x[model.contact_nodes], poses, model.capsules, model.contact_penalty,
-                               model.config.contact.smoothing).energy
+                               model.config.contact.smoothing, model.contact_standoff).energy
     for nodes, k, P in _guides(model):
         across = u[model.dofs[nodes]] @ P
         total += 0.5 * k * float(np.sum(across * across))
@@ -218,7 +220,7 @@ def potential(model: FEModel, u: np.ndarray, posture: dict, load: np.ndarray) ->
     if model.config.contact.enabled:
         cn = model.contact_nodes
         ct = contact_terms(x[cn], poses, model.capsules, model.contact_penalty,
-                           model.config.contact.smoothing)
+                           model.config.contact.smoothing, model.contact_standoff)
         r[model.dofs[cn]] -= ct.force
         block_slots.append(slots[cn])
         block_values.append(ct.hessian)

@@ -96,11 +96,13 @@ class ApparatusMesh:
     pattern: np.ndarray       # (N, 2) flat (x, s) of each node's inner-surface projection
     layer: np.ndarray         # (N,) 0 = bone side, ..., layers = outer surface
     node_area: np.ndarray     # (N,) tributary area on the bone-side surface [m^2], 0 off layer 0
+    bed: np.ndarray           # (N,) tissue between the node's column and the bones (the lumbrical's
+                              # bed at the MCP) [m]: its contact surface stands off the bones by this
 
     def to_meshio(self):
         import meshio
         return meshio.Mesh(self.points, [("hexahedron", self.hexes[:, HEX_TO_VTK])],
-                           point_data={"layer": self.layer}, cell_data={"region": [self.region]})
+                           point_data={"layer": self.layer, "bed": self.bed}, cell_data={"region": [self.region]})
 
     def write(self, path) -> None:
         """Write a VTU file (region as cell data, layer as point data)."""
@@ -158,6 +160,32 @@ def bone_surface_radius(anatomy, x) -> tuple[np.ndarray, np.ndarray]:
         h, dh = _step((x - start) / length)
         r, dr = r + (r1 - r0) * h, dr + (r1 - r0) * dh / length
     return r, dr
+
+
+def _region_members(n_nodes: int, quads: np.ndarray, region: np.ndarray) -> dict[str, np.ndarray]:
+    """Region name -> (n_nodes,) bool: the node is a corner of a quad of that region."""
+    member = np.zeros((n_nodes, len(REGIONS)), bool)
+    member[quads.ravel(), np.repeat(region, 4)] = True
+    return {name: member[:, i] for i, name in enumerate(REGIONS)}
+
+
+def lumbrical_bed(anatomy, geometry, pattern, quads, region) -> tuple[np.ndarray, np.ndarray]:
+    """Bed thickness under each (x, s) pattern point [m] and its d / dx.
+
+    Why: the lumbrical passes the MCP volar to the deep transverse metacarpal ligament and the
+    volar plate, the interosseus dorsal to them (on the head); this tissue sets how far volar
+    to the joint the lumbrical crosses it, i.e. its MCP flexion moment arm. Full thickness on the
+    radial intrinsic tendon from its end to the MCP, a cosine to nothing over
+    ``lumbrical_bed_length`` distal to it; zero elsewhere.
+    """
+    g, lm = geometry, landmarks(anatomy, geometry)
+    x, s = pattern[:, 0], pattern[:, 1]
+    # the lateral bands start at the hood's end: proximal to it, their region is the tendons
+    tendon = _region_members(len(pattern), quads, region)["lateral_bands"] & (s > 0) & (x < lm["hood_end"])
+    strip = tendon & (x <= lm["mcp"] + g.lumbrical_bed_length)
+    h, dh = _step((x - lm["mcp"]) / g.lumbrical_bed_length)
+    return (np.where(strip, g.lumbrical_bed * (1.0 - h), 0.0),
+            np.where(strip, -g.lumbrical_bed * dh / g.lumbrical_bed_length, 0.0))
 
 
 def _rect(x0, x1, s0, s1):
@@ -227,7 +255,9 @@ def geometry_problems(anatomy, geometry) -> list[str]:
               "ligaments at the PIP (hood_distal + 2 intrinsic_clearance + intrinsic_fusion <= intrinsic_junction "
               f"<= PIP - {RETINACULAR_HALF * 1e3:g} mm)"),
              (g.lateral_band_offset + g.lateral_band_width / 2 <= g.hood_half_width,
-              "lateral bands must leave within the hood")]
+              "lateral bands must leave within the hood"),
+             (g.lumbrical_bed_length <= g.hood_distal,
+              "the lumbrical's bed must end on the hood's reach (lumbrical_bed_length <= hood_distal)")]
     bad = [msg for ok, msg in rules if not ok]
     if not bad:  # every region's outline (sampled along its edges) within pi * rho of the midline
         for polys in pattern_polygons(anatomy, geometry).values():
@@ -381,13 +411,17 @@ def _node_thickness(quads, region, n_nodes, fem_cfg):
     return total / np.bincount(quads.ravel(), minlength=n_nodes)
 
 
-def _wrap(anatomy, gap, pattern, thickness, layers):
+def _wrap(anatomy, gap, pattern, thickness, layers, bed=None):
+    """Wrap the pattern on the bone envelope: arc s at angle s / (r + gap), the bone-side surface at
+    radius r + gap + bed (the bed lifts a node without moving it round the bone)."""
     x, s = pattern[:, 0], pattern[:, 1]
     r, dr = bone_surface_radius(anatomy, x)
     rho = r + gap
     phi = s / rho
     if np.abs(phi).max() >= np.pi:
         raise ConfigError(ConfigProblem("fem.geometry", ConfigProblem.MISSING, _PAST_MIDLINE))
+    if bed is not None:
+        rho, dr = rho + bed[0], dr + bed[1]
     inner = np.column_stack([x, rho * np.sin(phi), rho * np.cos(phi)])
     normal = np.column_stack([-dr, np.sin(phi), np.cos(phi)]) / np.sqrt(1 + dr ** 2)[:, None]
     return np.vstack([inner + (k / layers) * thickness[:, None] * normal for k in range(layers + 1)])
@@ -417,9 +451,7 @@ def _node_sets(pattern2, quads, region, anatomy, geometry, size, layers):
     g, lm = geometry, landmarks(anatomy, geometry)
     x, s = pattern2[:, 0], pattern2[:, 1]
     n2, tol = len(pattern2), 1e-6 * size
-    member = np.zeros((n2, len(REGIONS)), bool)
-    member[quads.ravel(), np.repeat(region, 4)] = True
-    inr = {name: member[:, i] for i, name in enumerate(REGIONS)}
+    inr = _region_members(n2, quads, region)
     near = lambda x0: np.abs(x - x0) <= tol  # noqa: E731
     third = (lm["pip"] - lm["mcp"]) / 3
     # the lateral bands themselves, not the intrinsic tendons running beside them over the phalanx
@@ -479,7 +511,8 @@ def build_apparatus_mesh(anatomy, fem_cfg) -> ApparatusMesh:
     pattern2, quads, region2 = flat_pattern(anatomy, fem_cfg)
     n2, layers = len(pattern2), fem_cfg.mesh.layers
     thickness = _node_thickness(quads, region2, n2, fem_cfg)
-    points = _wrap(anatomy, fem_cfg.geometry.gap, pattern2, thickness, layers)
+    bed = lumbrical_bed(anatomy, fem_cfg.geometry, pattern2, quads, region2)
+    points = _wrap(anatomy, fem_cfg.geometry.gap, pattern2, thickness, layers, bed)
     hexes = _hexes(quads, n2, layers)
     _check_hexes(points, hexes)
     sets = _node_sets(pattern2, quads, region2, anatomy, fem_cfg.geometry, fem_cfg.mesh.size, layers)
@@ -488,7 +521,8 @@ def build_apparatus_mesh(anatomy, fem_cfg) -> ApparatusMesh:
     return ApparatusMesh(points=_frozen(points), hexes=_frozen(hexes), region=_frozen(np.tile(region2, layers)),
                          node_sets={k: _frozen(v) for k, v in sets.items()},
                          pattern=_frozen(np.tile(pattern2, (layers + 1, 1))),
-                         layer=_frozen(np.repeat(np.arange(layers + 1), n2)), node_area=_frozen(area))
+                         layer=_frozen(np.repeat(np.arange(layers + 1), n2)), node_area=_frozen(area),
+                         bed=_frozen(np.tile(bed[0], layers + 1)))
 
 
 def write_pattern_msh(anatomy, fem_cfg, path) -> None:

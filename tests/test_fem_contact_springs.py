@@ -128,6 +128,23 @@ def test_contact_pushes_out_along_the_normal(iso_config):
     assert t.max_penetration == pytest.approx(1e-4)
 
 
+def test_a_bed_under_a_node_is_a_capsule_inflated_by_it(iso_config):
+    """Per-node standoff (the lumbrical's bed): the node meets the bone's capsule grown by its bed,
+    its neighbour without a bed the bone itself."""
+    a = iso_config.anatomy
+    poses = _poses(a, (0.2, 0.4, 0.1))
+    R, p = poses["proximal"]
+    x = np.array([R @ np.array(loc) + p for loc in ([0.02, 0.001, 0.0062], [0.02, -0.001, 0.0039])])
+    bed = np.array([0.0025, 0.0])
+    both = contact_terms(x, poses, (Capsule("proximal", a.proximal.length, 0.004),), 5e4, 1e-4, bed)
+    for i, radius in enumerate(0.004 + bed):
+        alone = contact_terms(x[i:i + 1], poses, (Capsule("proximal", a.proximal.length, radius),), 5e4, 1e-4)
+        assert both.force[i] == pytest.approx(alone.force[0], rel=1e-12, abs=1e-15)
+        assert both.hessian[i] == pytest.approx(alone.hessian[0], rel=1e-12, abs=1e-9)
+        assert np.linalg.norm(alone.force[0]) > 0
+    assert both.max_penetration == pytest.approx(max(0.0065 - np.hypot(0.001, 0.0062), 0.004 - np.hypot(0.001, 0.0039)))
+
+
 def test_slack_spring_carries_nothing_until_the_slack_is_taken_up(iso_config):
     from cosim.anatomy import SEGMENTS
     from fem.config import SpringGroupConfig

@@ -186,7 +186,7 @@ def test_inner_surface_lies_on_the_bones_and_outer_at_the_thickness(any_mesh, is
     x = mesh.points[inner, 0]
     radius = np.hypot(mesh.points[inner, 1], mesh.points[inner, 2])
     assert np.allclose(x, mesh.pattern[inner, 0], rtol=0, atol=1e-15)
-    assert np.allclose(radius, bone_surface_radius(anatomy, x)[0] + g.gap, rtol=1e-12, atol=0)
+    assert np.allclose(radius, bone_surface_radius(anatomy, x)[0] + g.gap + mesh.bed[inner], rtol=1e-12, atol=0)
     lm = landmarks(anatomy, g)
     starts = [-np.inf, lm["mcp"], lm["pip"], lm["dip"], np.inf]  # blends run distally (thinner bones)
     names = ("metacarpal", "proximal", "middle", "distal")
@@ -194,7 +194,8 @@ def test_inner_surface_lies_on_the_bones_and_outer_at_the_thickness(any_mesh, is
         blend = _blend_length(anatomy.segment(names[k - 1]).bone_radius, anatomy.segment(name).bone_radius) if k else 0
         far = (x >= starts[k] + blend) & (x <= starts[k + 1])
         assert far.any() or name == "distal", name  # the terminal slip ends within the DIP blend
-        assert np.allclose(radius[far], anatomy.segment(name).bone_radius + g.gap, rtol=1e-12), name
+        assert np.allclose(radius[far] - mesh.bed[inner][far], anatomy.segment(name).bone_radius + g.gap,
+                           rtol=1e-12), name
     # no inner node inside a bone modelled as a capsule (cylinder with hemispherical ends)
     origin = {"metacarpal": 0.0, "proximal": lm["mcp"], "middle": lm["pip"], "distal": lm["dip"]}
     for name, x0 in origin.items():
@@ -211,6 +212,39 @@ def test_inner_surface_lies_on_the_bones_and_outer_at_the_thickness(any_mesh, is
     assert np.allclose(gap[edc], fem.regions["central_band"].thickness)
     t = [fem.regions[r].thickness for r in REGIONS]
     assert gap.min() >= min(t) - 1e-12 and gap.max() <= max(t) + 1e-12
+
+
+def test_lumbrical_bed_lifts_the_radial_intrinsic_tendon_only(iso_config):
+    """The lumbrical (radial, s > 0) rests on its bed from its end to the MCP, the interosseus on the head."""
+    anatomy, bed = iso_config.anatomy, 0.004
+    fem = with_geometry(iso_config.fem, lumbrical_bed=bed)
+    mesh = build_apparatus_mesh(anatomy, fem)
+    g, lm = fem.geometry, landmarks(anatomy, fem.geometry)
+    inner = mesh.node_sets["inner_surface"]
+    x, s = mesh.pattern[inner].T
+    lifted = mesh.bed[inner] > 0
+    assert np.all(s[lifted] > 0) and np.all(x[lifted] < lm["mcp"] + g.lumbrical_bed_length)
+    hood = np.unique(mesh.hexes[mesh.region == REGIONS.index("sagittal_band")]) % len(inner)
+    assert not lifted[hood].any()   # the tendon only: it is clear of the hood
+    radius = np.hypot(mesh.points[inner, 1], mesh.points[inner, 2]) - bone_surface_radius(anatomy, x)[0] - g.gap
+    lum = (x <= lm["mcp"]) & (np.abs(s - g.intrinsic_offset) <= g.intrinsic_width / 2 + 1e-9)
+    fpi = (x <= lm["mcp"]) & (np.abs(s + g.intrinsic_offset) <= g.intrinsic_width / 2 + 1e-9)
+    assert lum.sum() == fpi.sum() > 10
+    assert np.allclose(radius[lum], bed, rtol=1e-9) and np.allclose(radius[fpi], 0.0, atol=1e-15)
+    # lifted without moving round the bone: the same angle as its mirror image on the ulnar side
+    angle = np.arctan2(mesh.points[inner, 1], mesh.points[inner, 2])
+    assert np.allclose(np.sort(angle[lum]), np.sort(-angle[fpi]), rtol=0, atol=1e-12)
+    # the bed thins smoothly: no jump along a quad edge larger than the cosine's slope allows
+    quads = mesh.hexes[mesh.layer[mesh.hexes].max(axis=1) == 1][:, [7, 4, 1, 5]]
+    edges = np.concatenate([quads[:, [0, 1]], quads[:, [1, 2]], quads[:, [2, 3]], quads[:, [3, 0]]]) % len(inner)
+    jump = np.abs(np.diff(mesh.bed[edges], axis=1))[:, 0]
+    dx = np.abs(np.diff(mesh.pattern[edges, 0], axis=1))[:, 0]
+    assert np.all(jump <= 0.5 * np.pi * bed * dx / g.lumbrical_bed_length + 1e-12)
+    # the FPI and the rest of the apparatus stay where they were without the bed
+    flat = build_apparatus_mesh(anatomy, with_geometry(fem, lumbrical_bed=0.0))
+    same = mesh.bed == 0
+    assert np.array_equal(flat.hexes, mesh.hexes) and not flat.bed.any()
+    assert np.allclose(mesh.points[same], flat.points[same], rtol=0, atol=1e-15)
 
 
 def test_meshio_vtu_and_pattern_msh_round_trip(default, iso_config, tmp_path):

@@ -136,6 +136,15 @@ def test_fingertip_validation_summary_has_the_public_keys(fingertip_summary):
         assert (out / name).exists(), name
 
 
+def test_fingertip_validation_beats_the_reference_cosimulation_on_every_muscle(fingertip_summary):
+    """Issue 4's fidelity target on the shipped config: every muscle's magnitude error below the reference
+    study's cosimulation error (Table 4) and at most 25 %."""
+    _, s = fingertip_summary
+    for c in s["cases"]:
+        err, ref = c["percent_error"]["cosimulated"], c["reference"]["cosimulation_percent_error"]
+        assert err < ref and err <= 25.0, (c["name"], err, ref)
+
+
 def test_fingertip_validation_directions_match_the_published_description(fingertip_summary):
     _, s = fingertip_summary
     for c in s["cases"]:
