@@ -240,10 +240,10 @@ fem:
   # the FDP tendon on the shared multibody path (wrap radius 11 mm; FDP MCP moment arm 11.1 mm,
   # seed 002). It thins to nothing over the 12 mm of the hood distal to the MCP, over which the
   # tendon climbs to the lateral band: the lumbrical stays volar over the base of the proximal
-  # phalanx, as on its multibody path (12 mm distal to the MCP, 8 mm volar). It changes only the
-  # LUM case. Measured validate_fingertip LUM error: bed 0 / 2 / 3 / 3.4 / 4 mm 39.8 / 29.8 /
-  # 24.8 / 22.7 / 19.6 % (bed length 12 mm); bed 3.4 mm thinning over 3 / 6 mm 26.1 / 24.3 %;
-  # 3.4 mm over 12 mm at a 1.0 / 0.75 mm mesh 22.5 / 24.1 %.
+  # phalanx, as on its multibody path (12 mm distal to the MCP, 8 mm volar). The strip keeps its
+  # width on the bed. It moves the other cases by under 0.1 point. Measured validate_fingertip
+  # LUM error: bed 0 / 2 / 3 / 3.4 / 4 mm 39.8 / 29.7 / 24.4 / 22.3 / 19.1 % (bed length 12 mm);
+  # bed 3.4 mm thinning over 3 / 6 mm 25.3 / 23.7 %; at a 1.0 / 0.75 mm mesh 22.3 / 23.9 %.
   geometry: {hood_half_width_mm: 19.0, intrinsic_offset_mm: 22.0, intrinsic_start_mm: 10.0,
              intrinsic_junction_mm: 24.0, intrinsic_fusion_mm: 4.0, intrinsic_clearance_mm: 0.5,
              lumbrical_bed_mm: 3.4, lumbrical_bed_length_mm: 12.0}

@@ -60,9 +60,12 @@ class ApparatusGeometry:
                                    "transverse metacarpal ligament and the volar plate, the interosseus (ulnar) "
                                    "dorsal to them, on the head. The tendon lies this far off the bone envelope "
                                    "from its end to the MCP and rests on it there (contact surface lifted by the "
-                                   "same amount); 0: on the head like the interosseus")
-    lumbrical_bed_length: float = setting(Number("mm", gt=0), 0.006, doc="distance distal to the MCP over which "
-                                          "the bed thins to nothing (cosine), at most hood_distal")
+                                   "same amount; the bed moves with the tendon, not with the bone); 0: on the "
+                                   "head like the interosseus")
+    lumbrical_bed_length: float = setting(Number("mm", gt=0), 0.012, doc="distance distal to the MCP over which "
+                                          "the bed thins to nothing (cosine), at most hood_distal (by default "
+                                          "all of it: the tendon stays volar over the base of the proximal "
+                                          "phalanx while it climbs to the lateral band)")
     central_band_width: float = setting(Number("mm", gt=0), 0.005, doc="central band width")
     lateral_band_width: float = setting(Number("mm", gt=0), 0.0025, doc="lateral band width")
     lateral_band_offset: float = setting(Number("mm", gt=0), 0.0055, doc="arc of the lateral band centre lines at the PIP")
@@ -142,9 +145,10 @@ class TendonConfig:
 class SolverConfig:
     rotation_steps: int = setting(Number(integer=True, ge=1), 3, doc="initial steps of the posture ramp "
                                   "(a step that fails is halved). One step is cheaper at MCP 0 deg (posture "
-                                  "3 of Table 2: 34 against 46 Newton iterations), but with the hood anchored "
-                                  "on the proximal phalanx the MCP 30-60 deg postures take 1.3-2.6 times as "
-                                  "many (posture 8: 220 against 84), so three")
+                                  "3 of Table 2: 33 against 45 Newton iterations), but with the hood anchored "
+                                  "on the proximal phalanx the MCP 60 deg postures take up to 1.4 times as "
+                                  "many (posture 8: 223 against 162; before the lumbrical's bed 220 against "
+                                  "84), so three")
     force_steps: int = setting(Number(integer=True, ge=1), 1, doc="initial steps of the tendon-force ramp "
                                 "(one, halved on failure, as rotation_steps)")
     max_cuts: int = setting(Number(integer=True, ge=0), 8, doc="step halvings allowed before failing")

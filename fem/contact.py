@@ -2,7 +2,8 @@
 
 Each bone is a capsule: the segment from its proximal joint centre to its
 distal end along the bone's ``x`` axis, inflated by its ``bone_radius``. A
-node at distance d from the capsule's axis segment has penetration g = r - d;
+node at distance d from the capsule's axis segment has penetration g = r + b - d
+(b: the node's bed, tissue between it and the bone, 0 for most nodes);
 the contact force is f(g) along the outward normal: no friction, the node
 slides freely along the surface.
 
@@ -73,7 +74,7 @@ def penalty_law(g: np.ndarray, penalty: float, smoothing: float = 0.0):
 
 
 def contact_terms(x: np.ndarray, poses: dict, capsules: tuple[Capsule, ...], penalty,
-                  smoothing: float = 0.0, standoff=None) -> ContactTerms:
+                  smoothing: float = 0.0, standoff: float | np.ndarray | None = None) -> ContactTerms:
     """Penalty contact of nodes ``x`` (M, 3) [m] with the bone capsules at ``poses``.
 
     ``standoff`` [m], one value or one per node (M,): tissue between a node and every bone (the
@@ -86,7 +87,7 @@ def contact_terms(x: np.ndarray, poses: dict, capsules: tuple[Capsule, ...], pen
     ``max_penetration`` is the largest geometric penetration g > 0 [m].
     """
     k_node = np.broadcast_to(np.asarray(penalty, dtype=float), (len(x),))
-    lift = np.broadcast_to(np.asarray(0.0 if standoff is None else standoff, dtype=float), (len(x),))
+    bed = np.broadcast_to(np.asarray(0.0 if standoff is None else standoff, dtype=float), (len(x),))
     M = len(x)
     force = np.zeros((M, 3))
     hess = np.zeros((M, 3, 3))
@@ -100,7 +101,7 @@ def contact_terms(x: np.ndarray, poses: dict, capsules: tuple[Capsule, ...], pen
         rel = y.copy()
         rel[:, 0] -= t
         d = np.linalg.norm(rel, axis=1)
-        g = cap.radius + lift - d
+        g = cap.radius + bed - d
         hit = (g > (-0.5 * smoothing if smoothing > 0 else 0.0)) & (d > 1e-12)
         f_bone = np.zeros((M, 3))
         if np.any(hit):

@@ -90,17 +90,16 @@ def state_report(model: FEModel, u: np.ndarray, posture: dict, tendon_forces: di
 
 def write_fields(model: FEModel, sol: FESolution, folder: str, name: str) -> list[str]:
     """VTU files of the unloaded and loaded states (and of each step when recorded) + a .pvd index."""
-    import meshio
     os.makedirs(folder, exist_ok=True)
     states = [("unloaded", sol.u_unloaded), ("loaded", sol.u_loaded)]
     states += [(f"step{k:03d}_{phase}_{frac:.3f}", u) for k, (phase, frac, u) in enumerate(sol.snapshots)]
     written = []
     for label, u in states:
         path = os.path.join(folder, f"{name}_{label}.vtu")
-        mesh = meshio.Mesh(model.mesh.points, [("hexahedron", model.mesh.hexes)],
-                           point_data={"displacement_m": u[model.dofs]},
-                           cell_data={"region": [model.mesh.region.astype(np.int32)],
-                                      "max_principal_green_lagrange": [principal_strains(model, u)]})
+        mesh = model.mesh.to_meshio()   # VTK corner order, region, layer and bed
+        mesh.point_data["displacement_m"] = u[model.dofs]
+        mesh.cell_data["region"] = [model.mesh.region.astype(np.int32)]
+        mesh.cell_data["max_principal_green_lagrange"] = [principal_strains(model, u)]
         mesh.write(path)
         written.append(path)
     _write_bones(model, sol.posture, os.path.join(folder, f"{name}_bones.vtu"))

@@ -163,7 +163,8 @@ def _push(model: FEModel, d: np.ndarray, skin) -> np.ndarray:
 
 
 def _project_out(model: FEModel, u: np.ndarray, posture: dict) -> np.ndarray:
-    """``u`` with every contact node that a predictor pushed into a bone moved back onto its surface.
+    """``u`` with every contact node that a predictor pushed into a bone moved back onto its surface
+    (the surface of its bed, ``FEModel.contact_standoff``, where it has one).
 
     The correction (along the capsule's outward normal, by the penetration) is
     applied to the node's whole column through the thickness, so the elements
@@ -186,7 +187,7 @@ def _project_out(model: FEModel, u: np.ndarray, posture: dict) -> np.ndarray:
         rel = y.copy()
         rel[:, 0] -= np.clip(y[:, 0], 0.0, cap.length)
         d = np.linalg.norm(rel, axis=1)
-        g = cap.radius - d
+        g = cap.radius + model.contact_standoff - d
         hit = (g > 0) & (d > 1e-12)
         if np.any(hit):
             shift[hit] += (g[hit] / d[hit])[:, None] * (rel[hit] @ R.T)

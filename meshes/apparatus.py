@@ -30,7 +30,8 @@ Wrapping: a pattern node goes to the inner (bone-side) surface at radius
 ``rho(x) = r_bone(x) + gap`` (``Segment.bone_radius`` of the bone under ``x``; from each
 joint centre a cosine blend over ``2 BLEND`` or more runs onto the thinner bone, so the sheet
 clears the rounded bone ends, capsules, of the contact model), angle ``phi = s / rho``:
-``(x, rho sin phi, rho cos phi)``. It is extruded along the surface normal by
+``(x, rho sin phi, rho cos phi)``; the lumbrical's strip near the MCP lies further out, on its
+bed (:func:`lumbrical_bed`, ``ApparatusMesh.bed``). It is extruded along the surface normal by
 its thickness (mean of its elements' region thicknesses) in ``mesh.layers``
 layers. Hexahedra are ordered as skfem's ``ElementHex1`` reference nodes, so
 ``skfem.MeshHex(points.T, hexes.T)`` has detDF > 0. Nodes are numbered layer by layer
@@ -63,7 +64,8 @@ from cosim.errors import ConfigError, ConfigProblem
 from fem.config import REGIONS
 
 __all__ = ["ApparatusMesh", "build_apparatus_mesh", "write_pattern_msh", "pattern_polygons",
-           "landmarks", "joint_x", "bone_surface_radius", "flat_pattern", "BLEND", "HEX_TO_VTK"]
+           "landmarks", "joint_x", "bone_surface_radius", "flat_pattern", "lumbrical_bed", "Bed", "BLEND",
+           "HEX_TO_VTK"]
 
 BLEND = 0.003            #: half the (minimum) length of the bone-radius blend at a joint [m]
 CAPSULE_HALF = 0.003     #: joint_capsule: central band/slip nodes within this of the PIP [m]
@@ -105,7 +107,7 @@ class ApparatusMesh:
                            point_data={"layer": self.layer, "bed": self.bed}, cell_data={"region": [self.region]})
 
     def write(self, path) -> None:
-        """Write a VTU file (region as cell data, layer as point data)."""
+        """Write a VTU file (region as cell data, layer and bed as point data)."""
         self.to_meshio().write(str(path), file_format="vtu")
 
 
@@ -169,23 +171,38 @@ def _region_members(n_nodes: int, quads: np.ndarray, region: np.ndarray) -> dict
     return {name: member[:, i] for i, name in enumerate(REGIONS)}
 
 
-def lumbrical_bed(anatomy, geometry, pattern, quads, region) -> tuple[np.ndarray, np.ndarray]:
-    """Bed thickness under each (x, s) pattern point [m] and its d / dx.
+@dataclass(frozen=True)
+class Bed:
+    """Tissue under the pattern's nodes (the lumbrical's bed): thickness [m], its d / dx, and the
+    arc ``centre`` [m] of the lifted strip's centre line at each node's x (where thickness > 0)."""
+
+    thickness: np.ndarray
+    slope: np.ndarray
+    centre: np.ndarray
+
+
+def lumbrical_bed(anatomy, geometry, pattern: np.ndarray, quads: np.ndarray, region: np.ndarray) -> Bed:
+    """The bed under each (x, s) pattern point.
 
     Why: the lumbrical passes the MCP volar to the deep transverse metacarpal ligament and the
     volar plate, the interosseus dorsal to them (on the head); this tissue sets how far volar
     to the joint the lumbrical crosses it, i.e. its MCP flexion moment arm. Full thickness on the
-    radial intrinsic tendon from its end to the MCP, a cosine to nothing over
-    ``lumbrical_bed_length`` distal to it; zero elsewhere.
+    radial (s > 0, LUM) intrinsic tendon from its end to the MCP, a cosine to nothing over
+    ``lumbrical_bed_length`` distal to it; zero elsewhere. The bed is part of the tendon's
+    reference geometry (it moves with the tendon's nodes, not with the bone).
     """
     g, lm = geometry, landmarks(anatomy, geometry)
     x, s = pattern[:, 0], pattern[:, 1]
     # the lateral bands start at the hood's end: proximal to it, their region is the tendons
     tendon = _region_members(len(pattern), quads, region)["lateral_bands"] & (s > 0) & (x < lm["hood_end"])
-    strip = tendon & (x <= lm["mcp"] + g.lumbrical_bed_length)
     h, dh = _step((x - lm["mcp"]) / g.lumbrical_bed_length)
-    return (np.where(strip, g.lumbrical_bed * (1.0 - h), 0.0),
-            np.where(strip, -g.lumbrical_bed * dh / g.lumbrical_bed_length, 0.0))
+    # centre line of the tendon (pattern_polygons): the offset up to the MCP, then straight to
+    # beside the lateral band's outer edge at the hood's end
+    beside = g.lateral_band_offset + g.lateral_band_width / 2 + g.intrinsic_clearance + g.intrinsic_width / 2
+    run = np.clip((x - lm["mcp"]) / g.hood_distal, 0.0, 1.0)
+    return Bed(thickness=np.where(tendon, g.lumbrical_bed * (1.0 - h), 0.0),
+               slope=np.where(tendon, -g.lumbrical_bed * dh / g.lumbrical_bed_length, 0.0),
+               centre=g.intrinsic_offset + (beside - g.intrinsic_offset) * run)
 
 
 def _rect(x0, x1, s0, s1):
@@ -256,7 +273,7 @@ def geometry_problems(anatomy, geometry) -> list[str]:
               f"<= PIP - {RETINACULAR_HALF * 1e3:g} mm)"),
              (g.lateral_band_offset + g.lateral_band_width / 2 <= g.hood_half_width,
               "lateral bands must leave within the hood"),
-             (g.lumbrical_bed_length <= g.hood_distal,
+             (g.lumbrical_bed == 0 or g.lumbrical_bed_length <= g.hood_distal,
               "the lumbrical's bed must end on the hood's reach (lumbrical_bed_length <= hood_distal)")]
     bad = [msg for ok, msg in rules if not ok]
     if not bad:  # every region's outline (sampled along its edges) within pi * rho of the midline
@@ -411,9 +428,10 @@ def _node_thickness(quads, region, n_nodes, fem_cfg):
     return total / np.bincount(quads.ravel(), minlength=n_nodes)
 
 
-def _wrap(anatomy, gap, pattern, thickness, layers, bed=None):
-    """Wrap the pattern on the bone envelope: arc s at angle s / (r + gap), the bone-side surface at
-    radius r + gap + bed (the bed lifts a node without moving it round the bone)."""
+def _wrap(anatomy, gap, pattern, thickness, layers, bed: Bed | None = None):
+    """Wrap the pattern on the bone envelope: arc s at angle s / (r + gap), the bone-side surface
+    at radius r + gap. A bed lifts its strip to r + gap + bed round the same centre line, with
+    its arcs about that line shrunk in angle so that the strip keeps its width."""
     x, s = pattern[:, 0], pattern[:, 1]
     r, dr = bone_surface_radius(anatomy, x)
     rho = r + gap
@@ -421,7 +439,9 @@ def _wrap(anatomy, gap, pattern, thickness, layers, bed=None):
     if np.abs(phi).max() >= np.pi:
         raise ConfigError(ConfigProblem("fem.geometry", ConfigProblem.MISSING, _PAST_MIDLINE))
     if bed is not None:
-        rho, dr = rho + bed[0], dr + bed[1]
+        lifted = rho + bed.thickness
+        phi = np.where(bed.thickness > 0, bed.centre / rho + (s - bed.centre) / lifted, phi)
+        rho, dr = lifted, dr + bed.slope   # the normal: (-d rho / dx, e_r), whatever d phi / dx is
     inner = np.column_stack([x, rho * np.sin(phi), rho * np.cos(phi)])
     normal = np.column_stack([-dr, np.sin(phi), np.cos(phi)]) / np.sqrt(1 + dr ** 2)[:, None]
     return np.vstack([inner + (k / layers) * thickness[:, None] * normal for k in range(layers + 1)])
@@ -522,7 +542,7 @@ def build_apparatus_mesh(anatomy, fem_cfg) -> ApparatusMesh:
                          node_sets={k: _frozen(v) for k, v in sets.items()},
                          pattern=_frozen(np.tile(pattern2, (layers + 1, 1))),
                          layer=_frozen(np.repeat(np.arange(layers + 1), n2)), node_area=_frozen(area),
-                         bed=_frozen(np.tile(bed[0], layers + 1)))
+                         bed=_frozen(np.tile(bed.thickness, layers + 1)))
 
 
 def write_pattern_msh(anatomy, fem_cfg, path) -> None:

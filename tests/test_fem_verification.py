@@ -109,6 +109,9 @@ class _Band:
         self.lam, self.mu = lame(E_BAND, NU_BAND)
         self.extra = []   # callables x -> (energy, nodes, force on nodes (M, 3), hessian blocks)
 
+    def contact(self, x):
+        return contact_terms(x[self.inner], POSES, CAPSULES, K_CONTACT)
+
     def end_load(self, s_end, direction, force):
         """Consistent nodal dead load of total ``force`` * ``direction`` on the end face at ``s_end``."""
         facets = self.mesh.facets_satisfying(lambda x: np.isclose(x[0], s_end))
@@ -128,7 +131,7 @@ class _Band:
         def energy_residual_tangent(u):
             energy, r, K = assemble_svk(self.basis, u, self.lam, self.mu)
             x = self.positions(u)
-            ct = contact_terms(x[self.inner], POSES, CAPSULES, K_CONTACT)
+            ct = self.contact(x)
             np.add.at(r, self.dofs[self.inner], -ct.force)
             K = K + self._blocks(self.inner, ct.hessian)
             energy += ct.energy
@@ -191,7 +194,7 @@ def test_band_over_cylinder_frictionless_belt(theta_deg):
     rep = band.solve(load, theta)
     assert rep.converged, rep.message
     x = band.positions(rep.x)
-    ct = contact_terms(x[band.inner], POSES, CAPSULES, K_CONTACT)
+    ct = band.contact(x)
     f_bone = ct.bone_force[BONE]
     F_support = supports(x)[2].sum(axis=0)
 
@@ -271,7 +274,7 @@ def test_band_anchored_to_cylinder_carries_T_r():
     rep = band.solve(load, theta)
     assert rep.converged, rep.message
     x = band.positions(rep.x)
-    ct = contact_terms(x[band.inner], POSES, CAPSULES, K_CONTACT)
+    ct = band.contact(x)
     st = spring_terms(x[anc], POSES, springs)
     F_anchor = (-st.force).sum(axis=0)                       # force of the band on the bone at the anchors
     F_contact = ct.bone_force[BONE].sum(axis=0)
@@ -543,3 +546,32 @@ def test_slip_strains_converge_under_mesh_refinement():
     for k in ("CS", "TS"):
         assert changes[-1][k] < 0.02, (k, changes, results)
         assert changes[-1][k] < changes[0][k], (k, changes, results)
+
+
+def test_predictor_projection_returns_nodes_onto_their_bed(coarse):
+    """``fem.solve._project_out`` moves a node pushed into the lumbrical's bed back onto the bed's
+    surface (not the bone's), its column with it, and leaves every other node where it was."""
+    from cosim.anatomy import segment_poses
+    from fem.model import node_positions
+    from fem.solve import _project_out
+    model = coarse[0]
+    cn, bed = model.contact_nodes, model.contact_standoff
+    lifted = cn[bed > 0.5 * bed.max()]
+    assert bed.max() > 0 and len(lifted) >= 4
+    n2 = len(cn)
+    u = np.zeros(model.ndofs)
+    for k in range(int(model.mesh.layer.max()) + 1):   # whole columns sink by half their bed
+        col = lifted + k * n2
+        p = model.mesh.points[col]
+        radial = p * [0.0, 1.0, 1.0]
+        u[model.dofs[col]] = -0.5 * (bed[np.searchsorted(cn, lifted)] / np.linalg.norm(radial, axis=1))[:, None] * radial
+    poses = segment_poses(model.anatomy, {})
+    before = contact_terms(node_positions(model, u)[cn], poses, model.capsules, 1.0, standoff=bed)
+    v = _project_out(model, u, {})
+    after = contact_terms(node_positions(model, v)[cn], poses, model.capsules, 1.0, standoff=bed)
+    assert before.max_penetration > 0.4 * bed.max()
+    assert after.max_penetration <= 1e-9
+    moved = np.flatnonzero(np.any(np.abs(v - u)[model.dofs] > 0, axis=1))
+    assert set(moved) <= set(np.concatenate([lifted + k * n2 for k in range(int(model.mesh.layer.max()) + 1)]))
+    shift = (v - u)[model.dofs]
+    assert np.allclose(shift[lifted], shift[lifted + n2])   # the column moves as one

@@ -10,8 +10,8 @@ import pytest
 import skfem
 
 from fem.config import REGIONS, SPRING_GROUPS
-from meshes.apparatus import (SAGITTAL_ANCHOR, _blend_length, ApparatusMesh, bone_surface_radius, build_apparatus_mesh, landmarks,
-                              pattern_polygons, write_pattern_msh)
+from meshes.apparatus import (SAGITTAL_ANCHOR, _blend_length, _wrap, ApparatusMesh, bone_surface_radius,
+                              build_apparatus_mesh, landmarks, lumbrical_bed, pattern_polygons, write_pattern_msh)
 
 COARSE = 0.003
 
@@ -203,6 +203,9 @@ def test_inner_surface_lies_on_the_bones_and_outer_at_the_thickness(any_mesh, is
         along = np.clip(x, x0, x0 + seg.length)
         dist = np.hypot(np.hypot(x - along, mesh.points[inner, 1]), mesh.points[inner, 2])
         assert dist.min() >= seg.bone_radius + g.gap * (1 - 1e-9), name
+        # nor inside its bed's contact surface (lifted radially, so over a rounded bone end a
+        # bed node clears it by a little less than the gap)
+        assert (dist - mesh.bed[inner]).min() >= seg.bone_radius + 0.5 * g.gap, name
     # midline nodes are dorsal; the outer layer is one thickness away (EDC end: central band only)
     mid = inner[mesh.pattern[inner, 1] == 0]
     assert np.allclose(mesh.points[mid, 1], 0) and np.all(mesh.points[mid, 2] > 0)
@@ -231,9 +234,33 @@ def test_lumbrical_bed_lifts_the_radial_intrinsic_tendon_only(iso_config):
     fpi = (x <= lm["mcp"]) & (np.abs(s + g.intrinsic_offset) <= g.intrinsic_width / 2 + 1e-9)
     assert lum.sum() == fpi.sum() > 10
     assert np.allclose(radius[lum], bed, rtol=1e-9) and np.allclose(radius[fpi], 0.0, atol=1e-15)
-    # lifted without moving round the bone: the same angle as its mirror image on the ulnar side
+    # lifted without moving round the bone: its centre line at the angle of its mirror image
     angle = np.arctan2(mesh.points[inner, 1], mesh.points[inner, 2])
-    assert np.allclose(np.sort(angle[lum]), np.sort(-angle[fpi]), rtol=0, atol=1e-12)
+    mid = lambda side: (x <= lm["mcp"]) & np.isclose(s, side * g.intrinsic_offset, rtol=0, atol=1e-9)  # noqa: E731
+    assert mid(1).sum() > 3
+    assert np.allclose(np.sort(angle[mid(1)]), np.sort(-angle[mid(-1)]), rtol=0, atol=1e-7)
+    # the lifted strip keeps its width (arc at its radius) and its centre line's angle
+    on_mcp = lum & np.isclose(x, lm["mcp"] - 0.005, atol=0.6 * fem.mesh.size)
+    ang = np.arctan2(mesh.points[inner, 1], mesh.points[inner, 2])
+    for near in np.unique(x[on_mcp]):
+        col = lum & (x == near)
+        rho = np.hypot(mesh.points[inner, 1], mesh.points[inner, 2])[col]
+        width = (ang[col].max() - ang[col].min()) * rho.mean()
+        assert width == pytest.approx(s[col].max() - s[col].min(), rel=1e-9)
+    # the through-thickness direction is normal to the lifted surface, also where the bed thins
+    taper = np.flatnonzero((mesh.bed[inner] > 0) & (x > lm["mcp"]))
+    assert len(taper) > 3
+    n2 = len(inner)
+    up = mesh.points[taper + n2] - mesh.points[taper]
+    quads, region = mesh.hexes[:, [7, 4, 1, 5]], mesh.region   # one layer: the bone-side faces
+
+    def surface(dx):   # the inner surface with the taper's nodes moved along x by dx
+        p2 = mesh.pattern[:n2].copy()
+        p2[taper, 0] += dx
+        return _wrap(anatomy, g.gap, p2, np.full(n2, 1e-3), 1, lumbrical_bed(anatomy, g, p2, quads, region))[taper]
+    tangent = (surface(1e-7) - surface(-1e-7)) / 2e-7
+    cosine = np.einsum("ij,ij->i", tangent, up) / np.linalg.norm(tangent, axis=1) / np.linalg.norm(up, axis=1)
+    assert np.abs(cosine).max() < 1e-6
     # the bed thins smoothly: no jump along a quad edge larger than the cosine's slope allows
     quads = mesh.hexes[mesh.layer[mesh.hexes].max(axis=1) == 1][:, [7, 4, 1, 5]]
     edges = np.concatenate([quads[:, [0, 1]], quads[:, [1, 2]], quads[:, [2, 3]], quads[:, [3, 0]]]) % len(inner)

@@ -101,6 +101,18 @@ def test_fe_strain_study_writes_the_public_summary(tmp_path):
     for name in ("summary.json", "strains.csv", "slip_strains.png", "cases/posture_3.json",
                  "fields/posture_3_loaded.vtu", "fields/posture_3.pvd", "fields/posture_3_bones.vtu"):
         assert (tmp_path / name).exists(), name
+    # the fields open in ParaView as the mesh: VTK hexahedron corner order (0-3 one face, 4-7 the
+    # opposite one, right-handed), so every corner's edge triple has positive volume (the skfem
+    # order written as it is fails at six of the eight corners); the displacement a point field
+    import meshio
+    import numpy as np
+    vtu = meshio.read(tmp_path / "fields" / "posture_3_loaded.vtu")
+    p = vtu.points[vtu.cells_dict["hexahedron"]]
+    for a, b, c, d in ((0, 1, 3, 4), (1, 2, 0, 5), (2, 3, 1, 6), (3, 0, 2, 7),
+                       (4, 7, 5, 0), (5, 4, 6, 1), (6, 5, 7, 2), (7, 6, 4, 3)):
+        det = np.einsum("ij,ij->i", np.cross(p[:, b] - p[:, a], p[:, c] - p[:, a]), p[:, d] - p[:, a])
+        assert det.min() > 0, (a, det.min())
+    assert vtu.point_data["displacement_m"].shape == (len(vtu.points), 3) and "bed" in vtu.point_data
 
 
 def test_fe_study_without_fem_section_is_a_config_error(tmp_path):
