@@ -145,10 +145,10 @@ class TendonConfig:
 class SolverConfig:
     rotation_steps: int = setting(Number(integer=True, ge=1), 3, doc="initial steps of the posture ramp "
                                   "(a step that fails is halved). One step is cheaper at MCP 0 deg (posture "
-                                  "3 of Table 2: 33 against 45 Newton iterations), but with the hood anchored "
-                                  "on the proximal phalanx the MCP 60 deg postures take up to 1.4 times as "
-                                  "many (posture 8: 223 against 162; before the lumbrical's bed 220 against "
-                                  "84), so three")
+                                  "3 of Table 2: 34 against 45 Newton iterations), but with the hood anchored "
+                                  "on the proximal phalanx the MCP 30-60 deg postures take up to 1.6 times as "
+                                  "many (posture 4: 109 against 69, posture 8: 238 against 157; before the "
+                                  "lumbrical's bed 220 against 84), so three")
     force_steps: int = setting(Number(integer=True, ge=1), 1, doc="initial steps of the tendon-force ramp "
                                 "(one, halved on failure, as rotation_steps)")
     max_cuts: int = setting(Number(integer=True, ge=0), 8, doc="step halvings allowed before failing")
