@@ -227,7 +227,8 @@ fem:
   # ligament). Before, the intrinsics joined the hood next to the sagittal band anchor, which
   # took about 70 % of their pull (loaded minus unloaded tension, LUM): PIP and DIP moments
   # 1.4 and 0.2 mN m against 7.0 and 5.7 on the multibody paths. Measured validate_fingertip
-  # errors EDC/EI/FPI/LUM (with the adhesions and retinacular ligaments below): junction 24 mm,
+  # errors EDC/EI/FPI/LUM (with the adhesions and retinacular ligaments below, before the
+  # lumbrical's bed): junction 24 mm,
   # ends 10 mm proximal 17.2/0.9/2.8/39.8 % (1.0 mm mesh 17.9/1.7/2.7/39.8 %, 0.75 mm
   # 18.4/2.2/4.7/41.3 %); junction 30 mm, ends 18 mm 14.6/2.2/6.4/42.7 % (1.0 mm mesh); the
   # former model (tendons joining the hood, half width 23.5 mm) 12.0/5.5/25.4/53.4 %.
@@ -276,7 +277,7 @@ fem:
     # proximal-phalanx capsule to 3.1-3.8 mm volar of the PIP axis at PIP 45 deg (a
     # boutonniere position; tests/test_fem_lateral_bands.py) and flex the PIP. 150 N/mm assumed (stiff: a
     # ligament, not loose tissue); 50 N/mm: fingertip errors EDC/EI/FPI/LUM 17.7/1.5/6.9/42.3 %
-    # against 17.9/1.7/2.7/39.8 % (1.0 mm mesh).
+    # against 17.9/1.7/2.7/39.8 % (1.0 mm mesh, before the lumbrical's bed).
     retinacular_ligaments: {stiffness_N_per_mm: 150.0, anchor: track}
     central_slip_insertion: {stiffness_N_per_mm: 500.0, anchor: node}
     terminal_slip_insertion: {stiffness_N_per_mm: 500.0, anchor: node}
@@ -288,8 +289,9 @@ fem:
     # mesh, 22.6/7.4/23.5/20.6 %) but the central slip then hardly stretches or shortens under
     # the EDC load at flexed postures (Eq. 1 strain at postures 3 / 5 / 8: -0.02 / 0.17 / 0.37 %;
     # -0.60 / -0.34 / -0.05 % with those bands) where Lee et al. 2008 measured +1.3-4.4 %: not
-    # used. Bonded here at 20 N/mm: 17.2/0.9/2.8/39.8 %, CS 0.80 / 0.86 / 0.89 %; at 5 N/mm
-    # 36.7/24.0/3.9/35.6 %, CS 1.03 / 1.11 / 1.14 % (softer trades the EDC force for LUM's).
+    # used. (Figures of this paragraph before the lumbrical's bed.) Bonded here at 20 N/mm:
+    # 17.2/0.9/2.8/39.8 %, CS 0.80 / 0.86 / 0.89 %; at 5 N/mm 36.7/24.0/3.9/35.6 %, CS 1.03 /
+    # 1.11 / 1.14 % (softer trades the EDC force for LUM's).
     sagittal_band_anchor: {stiffness_N_per_mm: 20.0, anchor: node, bone: proximal}
   # Frictionless penalty contact on the bone capsules, per mm^2 of the sheet's bone side (each
   # node gets it times its tributary area): the penetration and the smoothed contact surface

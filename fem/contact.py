@@ -34,7 +34,7 @@ import numpy as np
 
 from cosim.anatomy import SEGMENTS, Anatomy
 
-__all__ = ["Capsule", "bone_capsules", "ContactTerms", "contact_terms", "penalty_law"]
+__all__ = ["Capsule", "bone_capsules", "ContactTerms", "contact_terms", "penalty_law", "axis_offset"]
 
 
 @dataclass(frozen=True)
@@ -55,6 +55,16 @@ class ContactTerms:
     hessian: np.ndarray        # (M, 3, 3) d2E/dx2 per node
     bone_force: dict           # segment -> (M, 3) force on that bone from each node
     max_penetration: float
+
+
+def axis_offset(x: np.ndarray, pose: tuple, cap: Capsule) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nodes ``x`` (M, 3) in the bone frame ``y``, their offset ``rel`` from the capsule's axis
+    segment (bone frame) and its length ``d``: the penetration is radius + bed - d."""
+    R, p = pose
+    y = (x - p) @ R
+    rel = y.copy()
+    rel[:, 0] -= np.clip(y[:, 0], 0.0, cap.length)
+    return y, rel, np.linalg.norm(rel, axis=1)
 
 
 def penalty_law(g: np.ndarray, penalty: float, smoothing: float = 0.0):
@@ -95,12 +105,8 @@ def contact_terms(x: np.ndarray, poses: dict, capsules: tuple[Capsule, ...], pen
     bone_force = {}
     eye = np.eye(3)
     for cap in capsules:
-        R, p = poses[cap.segment]
-        y = (x - p) @ R                      # node positions in the bone frame
-        t = np.clip(y[:, 0], 0.0, cap.length)
-        rel = y.copy()
-        rel[:, 0] -= t
-        d = np.linalg.norm(rel, axis=1)
+        R = poses[cap.segment][0]
+        y, rel, d = axis_offset(x, poses[cap.segment], cap)
         g = cap.radius + bed - d
         hit = (g > (-0.5 * smoothing if smoothing > 0 else 0.0)) & (d > 1e-12)
         f_bone = np.zeros((M, 3))

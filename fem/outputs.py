@@ -94,11 +94,10 @@ def write_fields(model: FEModel, sol: FESolution, folder: str, name: str) -> lis
     states = [("unloaded", sol.u_unloaded), ("loaded", sol.u_loaded)]
     states += [(f"step{k:03d}_{phase}_{frac:.3f}", u) for k, (phase, frac, u) in enumerate(sol.snapshots)]
     written = []
+    mesh = model.mesh.to_meshio()   # VTK corner order; region, layer and bed; the state's data below
     for label, u in states:
         path = os.path.join(folder, f"{name}_{label}.vtu")
-        mesh = model.mesh.to_meshio()   # VTK corner order, region, layer and bed
         mesh.point_data["displacement_m"] = u[model.dofs]
-        mesh.cell_data["region"] = [model.mesh.region.astype(np.int32)]
         mesh.cell_data["max_principal_green_lagrange"] = [principal_strains(model, u)]
         mesh.write(path)
         written.append(path)

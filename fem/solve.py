@@ -50,6 +50,7 @@ import numpy as np
 
 from cosim.anatomy import segment_poses
 
+from .contact import axis_offset
 from .model import FEModel, Potential, potential, potential_energy, tendon_load_vector
 from .newton import OrderedSolver, minimize
 
@@ -182,11 +183,8 @@ def _project_out(model: FEModel, u: np.ndarray, posture: dict) -> np.ndarray:
     shift = np.zeros_like(x)
     poses = segment_poses(model.anatomy, posture)
     for cap in model.capsules:
-        R, p = poses[cap.segment]
-        y = (x + shift - p) @ R
-        rel = y.copy()
-        rel[:, 0] -= np.clip(y[:, 0], 0.0, cap.length)
-        d = np.linalg.norm(rel, axis=1)
+        R = poses[cap.segment][0]
+        _, rel, d = axis_offset(x + shift, poses[cap.segment], cap)
         g = cap.radius + model.contact_standoff - d
         hit = (g > 0) & (d > 1e-12)
         if np.any(hit):

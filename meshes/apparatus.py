@@ -104,7 +104,8 @@ class ApparatusMesh:
     def to_meshio(self):
         import meshio
         return meshio.Mesh(self.points, [("hexahedron", self.hexes[:, HEX_TO_VTK])],
-                           point_data={"layer": self.layer, "bed": self.bed}, cell_data={"region": [self.region]})
+                           point_data={"layer": self.layer, "bed": self.bed},
+                           cell_data={"region": [self.region.astype(np.int32)]})
 
     def write(self, path) -> None:
         """Write a VTU file (region as cell data, layer and bed as point data)."""
@@ -196,13 +197,22 @@ def lumbrical_bed(anatomy, geometry, pattern: np.ndarray, quads: np.ndarray, reg
     # the lateral bands start at the hood's end: proximal to it, their region is the tendons
     tendon = _region_members(len(pattern), quads, region)["lateral_bands"] & (s > 0) & (x < lm["hood_end"])
     h, dh = _step((x - lm["mcp"]) / g.lumbrical_bed_length)
-    # centre line of the tendon (pattern_polygons): the offset up to the MCP, then straight to
-    # beside the lateral band's outer edge at the hood's end
-    beside = g.lateral_band_offset + g.lateral_band_width / 2 + g.intrinsic_clearance + g.intrinsic_width / 2
-    run = np.clip((x - lm["mcp"]) / g.hood_distal, 0.0, 1.0)
     return Bed(thickness=np.where(tendon, g.lumbrical_bed * (1.0 - h), 0.0),
                slope=np.where(tendon, -g.lumbrical_bed * dh / g.lumbrical_bed_length, 0.0),
-               centre=g.intrinsic_offset + (beside - g.intrinsic_offset) * run)
+               centre=_intrinsic_centre(g, lm, x))
+
+
+def _intrinsic_inner_edge(g) -> tuple[float, float]:
+    """Arc of an intrinsic tendon's inner edge (radial side) at the MCP and at the hood's end: from
+    the offset it runs straight to beside the lateral band's outer edge, clear of it by the clearance."""
+    return g.intrinsic_offset - g.intrinsic_width / 2, g.lateral_band_offset + g.lateral_band_width / 2 + \
+        g.intrinsic_clearance
+
+
+def _intrinsic_centre(g, lm, x):
+    """Arc of an intrinsic tendon's centre line at ``x`` up to the hood's end (radial side)."""
+    beside = _intrinsic_inner_edge(g)[1] + g.intrinsic_width / 2   # at the MCP: the offset
+    return g.intrinsic_offset + (beside - g.intrinsic_offset) * np.clip((x - lm["mcp"]) / g.hood_distal, 0.0, 1.0)
 
 
 def _rect(x0, x1, s0, s1):
@@ -227,7 +237,8 @@ def pattern_polygons(anatomy, geometry) -> dict[str, list[np.ndarray]]:
         # over twice the clearance and joined to it over the fusion length up to the junction
         o, iw, gap, e = g.intrinsic_offset, g.intrinsic_width, g.intrinsic_clearance, c + w
         junction, fused = lm["intrinsic_junction"], lm["intrinsic_junction"] - g.intrinsic_fusion
-        pts = np.array([(lm["intrinsic_end"], o - iw / 2), (lm["mcp"], o - iw / 2), (lm["hood_end"], e + gap),
+        at_mcp, at_hood_end = _intrinsic_inner_edge(g)   # the lumbrical's bed follows this line
+        pts = np.array([(lm["intrinsic_end"], at_mcp), (lm["mcp"], at_mcp), (lm["hood_end"], at_hood_end),
                         (fused - 2 * gap, e + gap), (fused, e), (junction, e), (junction, e + iw + gap),
                         (lm["hood_end"], e + iw + gap), (lm["mcp"], o + iw / 2), (lm["intrinsic_end"], o + iw / 2)])
         pts = pts * (1, sign)

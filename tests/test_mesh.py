@@ -239,13 +239,12 @@ def test_lumbrical_bed_lifts_the_radial_intrinsic_tendon_only(iso_config):
     mid = lambda side: (x <= lm["mcp"]) & np.isclose(s, side * g.intrinsic_offset, rtol=0, atol=1e-9)  # noqa: E731
     assert mid(1).sum() > 3
     assert np.allclose(np.sort(angle[mid(1)]), np.sort(-angle[mid(-1)]), rtol=0, atol=1e-7)
-    # the lifted strip keeps its width (arc at its radius) and its centre line's angle
+    # the lifted strip keeps its width (arc at its radius)
     on_mcp = lum & np.isclose(x, lm["mcp"] - 0.005, atol=0.6 * fem.mesh.size)
-    ang = np.arctan2(mesh.points[inner, 1], mesh.points[inner, 2])
     for near in np.unique(x[on_mcp]):
         col = lum & (x == near)
         rho = np.hypot(mesh.points[inner, 1], mesh.points[inner, 2])[col]
-        width = (ang[col].max() - ang[col].min()) * rho.mean()
+        width = (angle[col].max() - angle[col].min()) * rho.mean()
         assert width == pytest.approx(s[col].max() - s[col].min(), rel=1e-9)
     # the through-thickness direction is normal to the lifted surface, also where the bed thins
     taper = np.flatnonzero((mesh.bed[inner] > 0) & (x > lm["mcp"]))
@@ -262,8 +261,7 @@ def test_lumbrical_bed_lifts_the_radial_intrinsic_tendon_only(iso_config):
     cosine = np.einsum("ij,ij->i", tangent, up) / np.linalg.norm(tangent, axis=1) / np.linalg.norm(up, axis=1)
     assert np.abs(cosine).max() < 1e-6
     # the bed thins smoothly: no jump along a quad edge larger than the cosine's slope allows
-    quads = mesh.hexes[mesh.layer[mesh.hexes].max(axis=1) == 1][:, [7, 4, 1, 5]]
-    edges = np.concatenate([quads[:, [0, 1]], quads[:, [1, 2]], quads[:, [2, 3]], quads[:, [3, 0]]]) % len(inner)
+    edges = np.concatenate([quads[:, [0, 1]], quads[:, [1, 2]], quads[:, [2, 3]], quads[:, [3, 0]]])
     jump = np.abs(np.diff(mesh.bed[edges], axis=1))[:, 0]
     dx = np.abs(np.diff(mesh.pattern[edges, 0], axis=1))[:, 0]
     assert np.all(jump <= 0.5 * np.pi * bed * dx / g.lumbrical_bed_length + 1e-12)
