@@ -8,7 +8,7 @@ friction is on; passive includes joint friction and the ligament when on), and
 the accelerations with Pinocchio's ``aba``. Finger dynamics are
 stiff (light distal segments, stiff tendons), so a stiff scipy integrator is used, with a
 structured Jacobian (:func:`_structured_jacobian`). Everything but ``aba`` is one compiled
-call (:mod:`mbd.forward_kernel`) unless sheath friction is on.
+call (:mod:`mbd.forward_kernel`), sheath friction included.
 """
 from __future__ import annotations
 
@@ -70,7 +70,7 @@ def simulate_forward(model: FingerModel, data: FingerData, q0: np.ndarray, drive
     or ``"finite-difference"`` (``solve_ivp``'s LSODA with its own differences of all
     2 nq + 2 n columns, the former integrator). ``rhs`` is how the right-hand side is evaluated:
     ``"compiled"`` (default, :func:`mbd.forward_kernel.forward_rhs`: one compiled call and
-    Pinocchio's ``aba``; with sheath friction the Pinocchio one is used) or ``"pinocchio"``
+    Pinocchio's ``aba``) or ``"pinocchio"``
     (Pinocchio's kinematics and the compiled path and muscle kernels called apart; with
     ``jacobian="finite-difference"`` bit for bit the former results). ``rtol``/``atol``
     override ``mbd.integrator``. ``info["rhs_evaluations"]`` counts every full right-hand
@@ -151,7 +151,7 @@ class _System:
         self.model, self.data, self.drives, self.torque_mask = model, data, drives, torque_mask
         self.external_torque = external_torque
         self.counter = {"rhs": 0, "jac": 0}
-        self.compiled = rhs == "compiled" and model.path_set.sheath_friction is None
+        self.compiled = rhs == "compiled"
         if self.compiled:
             self.blobs = pack_model(model)
             self.flags = np.array([drives.prescribed, drives.acting, torque_mask], dtype=float)
@@ -163,8 +163,7 @@ class _System:
         if self.compiled:
             tau_extra = _extra_torques(model, self.external_torque, t, q, v)
             force = drives.force(t) if drives.prescribed.any() else self.no_force
-            dy, f, tau, lmt, R = packed_rhs(y, nq, drives.excitation(t), force, tau_extra, self.flags, *self.blobs)
-            return dy, f, tau, lmt, R, R
+            return packed_rhs(y, nq, drives.excitation(t), force, tau_extra, self.flags, *self.blobs)
         a, lm = y[2 * nq:2 * nq + n], y[2 * nq + n:]
         lmt, R, A = lengths_and_effective_arms(model, self.data, q)
         dadt, dlm, f = muscle_dynamics(model.muscles, drives, t, a, lm, lmt, -R @ v)

@@ -30,7 +30,7 @@ import pinocchio as pin
 from . import model as _model_module, muscle_kernel as _muscle_module, path_kernel as _path_module
 from .model import _passive_kernel
 from .muscle_kernel import muscle_rhs
-from .path_kernel import path_kernel
+from .path_kernel import effective_path_kernel, path_kernel
 
 __all__ = ["chain_arrays", "chain_frames", "forward_rhs", "pack_model", "packed_rhs"]
 
@@ -137,18 +137,26 @@ def chain_frames(q, jparent, jdata, fjoint, fdata):
 
 @numba.njit(cache=True)
 def forward_rhs(q, v, a, lm, excitation, prescribed, prescribed_force, acting, torque_mask, tau_extra,
-                chain, paths, consts, curves, passive_table):
-    """(da/dt, dl_M/dt, tendon forces, joint torques, lengths, moment arms R) at one state.
+                chain, paths, consts, curves, passive_table, mu):
+    """(da/dt, dl_M/dt, tendon forces, joint torques, lengths, moment arms R, effective arms A)
+    at one state.
 
     ``chain``: :func:`chain_arrays`; ``paths``: :attr:`mbd.path.PathSet.kernel_args`;
     ``consts``, ``curves``: :class:`mbd.muscle.MuscleSet`'s kernel data; ``tau_extra``: joint
-    torques added to the muscles' and the passive ones (friction, ligament, external).
+    torques added to the muscles' and the passive ones (friction, ligament, external); ``mu``:
+    per muscle the sheath friction coefficient (all 0: A is R, the same array).
     """
     jparent, jdata, fjoint, fdata = chain
     H, jac = chain_frames(q, jparent, jdata, fjoint, fdata)
     point_frame, point_local, seg_start, seg_muscle, n_muscles, wrap_index, wrap_data, two = paths
-    _, lengths, grad = path_kernel(H, jac, point_frame, point_local, seg_start, seg_muscle, n_muscles,
-                                   wrap_index, wrap_data, two, 1)
+    capstan = np.any(mu > 0.0)
+    if capstan:
+        lengths, grad, egrad = effective_path_kernel(H, jac, point_frame, point_local, seg_start, seg_muscle,
+                                                     n_muscles, wrap_index, wrap_data, two, mu)
+    else:
+        _, lengths, grad = path_kernel(H, jac, point_frame, point_local, seg_start, seg_muscle, n_muscles,
+                                       wrap_index, wrap_data, two, 1)
+        egrad = grad
     n, nq = lengths.size, q.size
     vmt = np.zeros(n)
     for i in range(n):
@@ -160,15 +168,16 @@ def forward_rhs(q, v, a, lm, excitation, prescribed, prescribed_force, acting, t
     for k in range(nq):
         s = tau_extra[k]
         for i in range(n):
-            s -= grad[i, k] * force[i] * torque_mask[i]
+            s -= egrad[i, k] * force[i] * torque_mask[i]
         tau[k] += s
-    return dadt, dlm, force, tau, lengths, -grad
+    R = -grad
+    return dadt, dlm, force, tau, lengths, R, -egrad if capstan else R
 
 
 
 #: the float arrays of :func:`pack_model`, in order, with their number of dimensions
 _FLOATS = (("jdata", 2), ("fdata", 2), ("point_local", 2), ("wrap_data", 2), ("two", 1), ("consts", 2),
-           ("scalars", 1), ("c", 3), ("d", 3), ("p", 2), ("passive", 2))
+           ("scalars", 1), ("c", 3), ("d", 3), ("p", 2), ("passive", 2), ("mu", 1))
 _INTS = (("jparent", 1), ("fjoint", 1), ("point_frame", 1), ("seg_start", 1), ("seg_muscle", 1), ("wrap_index", 2))
 
 
@@ -180,7 +189,9 @@ def pack_model(model) -> tuple[np.ndarray, np.ndarray]:
     point_frame, point_local, seg_start, seg_muscle, n_muscles, wrap_index, wrap_data, two = \
         model.path_set.kernel_args
     (consts, scalars), (c, d, p) = model.muscles.kernel_consts, model.muscles.kernel_curves
-    floats = (jdata, fdata, point_local, wrap_data, two, consts, scalars, c, d, p, model.passive_table)
+    ps = model.path_set
+    mu = np.zeros(n_muscles) if ps.sheath_friction is None else ps.sheath_friction
+    floats = (jdata, fdata, point_local, wrap_data, two, consts, scalars, c, d, p, model.passive_table, mu)
     ints = (jparent, fjoint, point_frame, seg_start, seg_muscle, wrap_index)
     header_len = 4 * (len(floats) + len(ints)) + 1
     header, fparts, iparts = [], [], []
@@ -215,7 +226,7 @@ def _i(ib, k):
 def packed_rhs(y, nq, excitation, prescribed_force, tau_extra, flags, fb, ib):
     """:func:`forward_rhs` on the state y = [q, v, a, l_M] with the arrays of :func:`pack_model`;
     ``flags`` rows: prescribed, acting, torque mask (as floats). Returns (dy/dt with the
-    accelerations left at zero, forces, joint torques, lengths, moment arms)."""
+    accelerations left at zero, forces, joint torques, lengths, moment arms, effective arms)."""
     n_f = len(_FLOATS)
     x, a0, a1, _ = _f(fb, ib, 0)
     jdata = x.reshape(a0, a1)
@@ -237,6 +248,7 @@ def packed_rhs(y, nq, excitation, prescribed_force, tau_extra, flags, fb, ib):
     p = x.reshape(a0, a1)
     x, a0, a1, _ = _f(fb, ib, 10)
     passive = x.reshape(a0, a1)
+    mu = _f(fb, ib, 11)[0]
     jparent = _i(ib, 0)[0]
     fjoint = _i(ib, 1)[0]
     point_frame = _i(ib, 2)[0]
@@ -246,16 +258,16 @@ def packed_rhs(y, nq, excitation, prescribed_force, tau_extra, flags, fb, ib):
     wrap_index = xi.reshape(b0, b1)
     n = ib[4 * (n_f + len(_INTS))]
     q, v, a, lm = y[:nq], y[nq:2 * nq], y[2 * nq:2 * nq + n], y[2 * nq + n:]
-    dadt, dlm, force, tau, lengths, R = forward_rhs(
+    dadt, dlm, force, tau, lengths, R, A = forward_rhs(
         q, v, a, lm, excitation, flags[0] != 0.0, prescribed_force, flags[1] != 0.0, flags[2], tau_extra,
         (jparent, jdata, fjoint, fdata),
         (point_frame, point_local, seg_start, seg_muscle, n, wrap_index, wrap_data, two),
-        (consts, scalars), (c, d, p), passive)
+        (consts, scalars), (c, d, p), passive, mu)
     ydot = np.zeros(y.size)
     ydot[:nq] = v
     ydot[2 * nq:2 * nq + n] = dadt
     ydot[2 * nq + n:] = dlm
-    return ydot, force, tau, lengths, R
+    return ydot, force, tau, lengths, R, A
 
 
 def _drop_stale_cache() -> None:

@@ -29,8 +29,8 @@ from .config import MbdConfig
 from .friction import JointFriction, build_joint_friction, friction_torques
 from .ligaments import ObliqueRetinacular, build_orl, orl_torques
 from .muscle import MuscleSet, build_muscle_set
-from .path import PathGeometry, PathSet, Wrap, build_path_set, effective_gradients
-from .path_kernel import path_kernel
+from .path import PathGeometry, PathSet, Wrap, build_path_set
+from .path_kernel import effective_path_kernel, path_kernel
 from .pulleys import lax_muscles
 
 __all__ = ["FingerModel", "FingerData", "build_finger", "new_data", "forward_kinematics",
@@ -195,7 +195,8 @@ def lengths_and_effective_arms(model: FingerModel, data: FingerData,
     if model.path_set.sheath_friction is None:
         lengths, R = lengths_and_moment_arms(model, data, q)
         return lengths, R, R
-    lengths, grad, egrad = effective_gradients(model.path_set, *_rot_trans_jac(model, data, q))
+    ps = model.path_set
+    lengths, grad, egrad = effective_path_kernel(*_path_frames(model, data, q), *ps.kernel_args, ps.sheath_friction)
     return lengths, -grad, -egrad
 
 

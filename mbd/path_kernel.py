@@ -28,7 +28,7 @@ from llvmlite import ir
 from numba.core import types
 from numba.extending import intrinsic
 
-__all__ = ["path_kernel"]
+__all__ = ["path_kernel", "effective_path_kernel"]
 
 _TWO = np.array([2.0])   # a run-time exponent: libm pow(x, 2.0), which LLVM would fold to x * x
 
@@ -175,7 +175,65 @@ def path_kernel(placements, jac, point_frame, point_local, seg_start, seg_muscle
     ``mode``: 0 the ``mt_lengths`` only, 1 the ``lengths_and_gradients`` only (the other
     result left at zero), 2 both.
     """
-    with_lengths, with_gradient = mode != 1, mode != 0
+    len_act, len_ein, seg_grad, _ = _segments(placements, jac, point_frame, point_local, seg_start, wrap_index,
+                                              wrap_data, two, mode != 1, mode != 0, False)
+    return _sum_by_muscle(len_act, len_ein, seg_grad, seg_muscle, n_muscles, mode != 1, mode != 0)
+
+
+@numba.njit(cache=True)
+def effective_path_kernel(placements, jac, point_frame, point_local, seg_start, seg_muscle, n_muscles,
+                          wrap_index, wrap_data, two, mu):
+    """Lengths (n,), ``dl/dq`` (n, nq) as :func:`path_kernel` mode 1, and the sheath-friction
+    weighted gradient (n, nq) of :func:`mbd.path.effective_gradients` for the per-muscle
+    coefficients ``mu`` (n,): the capstan tension ratio exp(-mu theta) at each segment end, theta
+    the angle turned from the origin (via points and wraps). The joint torques of muscle forces f
+    are ``-egrad.T @ f``. Arguments otherwise as :func:`path_kernel`."""
+    _, len_ein, seg_grad, ends = _segments(placements, jac, point_frame, point_local, seg_start, wrap_index,
+                                           wrap_data, two, False, True, True)
+    _, lengths, grad = _sum_by_muscle(len_ein, len_ein, seg_grad, seg_muscle, n_muscles, False, True)
+    leave, arrive, g_start, g_stop, arc = ends
+    nq = jac.shape[2]
+    egrad = np.zeros((n_muscles, nq))
+    theta = 0.0
+    for s in range(seg_start.size):
+        m = seg_muscle[s]
+        if s > 0 and seg_muscle[s - 1] == m:     # the turn at this segment's via point
+            c = _dot3s(arrive[s - 1, 0], arrive[s - 1, 1], arrive[s - 1, 2], leave[s, 0], leave[s, 1], leave[s, 2])
+            theta += math.acos(min(max(c, -1.0), 1.0))
+        else:                                     # a muscle's origin
+            theta = 0.0
+        w_start = math.exp(-mu[m] * theta)
+        theta += arc[s]
+        w_stop = math.exp(-mu[m] * theta)
+        for q in range(nq):
+            egrad[m, q] += w_start * g_start[s, q] + w_stop * g_stop[s, q]
+    return lengths, grad, egrad
+
+
+@numba.njit(cache=True)
+def _sum_by_muscle(len_act, len_ein, seg_grad, seg_muscle, n_muscles, with_lengths, with_gradient):
+    """Per-muscle sums of the segment lengths (both conventions) and gradients, in segment order."""
+    nq = seg_grad.shape[1]
+    lengths_mt = np.zeros(n_muscles)
+    lengths = np.zeros(n_muscles)
+    grad = np.zeros((n_muscles, nq))
+    for s in range(seg_muscle.size):
+        m = seg_muscle[s]
+        if with_lengths:
+            lengths_mt[m] = lengths_mt[m] + len_act[s]
+        if with_gradient:
+            lengths[m] = lengths[m] + len_ein[s]
+            for q in range(nq):
+                grad[m, q] = grad[m, q] + seg_grad[s, q]
+    return lengths_mt, lengths, grad
+
+
+@numba.njit(cache=True)
+def _segments(placements, jac, point_frame, point_local, seg_start, wrap_index, wrap_data, two,
+              with_lengths, with_gradient, keep_ends):
+    """Per segment: the length of ``mt_lengths`` and that of ``lengths_and_gradients`` with its
+    ``dl/dq``; with ``keep_ends`` also (leaving and arriving directions, the start and end
+    parts of ``dl/dq``, the wrap's turning angle), else those arrays are empty."""
     rot = placements[:, :3, :3]
     trans = placements[:, :3, 3]
     n_pts, nq = point_frame.size, jac.shape[2]
@@ -194,6 +252,9 @@ def path_kernel(placements, jac, point_frame, point_local, seg_start, seg_muscle
                 r[i] = world_ein[p, i] - o[i]
             _point_jacobian(jac[f], r, pj[p])
     n_seg = seg_start.size
+    n_end = n_seg if keep_ends else 0
+    leave, arrive = np.zeros((n_end, 3)), np.zeros((n_end, 3))
+    g_start, g_stop, arc = np.zeros((n_end, nq)), np.zeros((n_end, nq)), np.zeros(n_end)
     len_act = np.empty(n_seg)
     len_ein = np.empty(n_seg)
     seg_grad = np.zeros((n_seg, nq))
@@ -210,6 +271,12 @@ def path_kernel(placements, jac, point_frame, point_local, seg_start, seg_muscle
             u0, u1, u2 = d0 / den, d1 / den, d2 / den
             for q in range(nq):
                 seg_grad[s, q] = _dot_difference(u0, u1, u2, pj[k + 1], pj[k], q)
+            if keep_ends:
+                leave[s, 0], leave[s, 1], leave[s, 2] = u0, u1, u2
+                arrive[s, 0], arrive[s, 1], arrive[s, 2] = u0, u1, u2
+                for q in range(nq):
+                    g_start[s, q] = -_dot3s(u0, u1, u2, pj[k, 0, q], pj[k, 1, q], pj[k, 2, q])
+                    g_stop[s, q] = _dot3s(u0, u1, u2, pj[k + 1, 0, q], pj[k + 1, 1, q], pj[k + 1, 2, q])
     centre = np.empty(3)
     axis = np.empty(3)
     side = np.empty(3)
@@ -239,7 +306,7 @@ def path_kernel(placements, jac, point_frame, point_local, seg_start, seg_muscle
         for i in range(3):
             centre[i] = centre[i] + o[i]
         a, b = world_ein[k], world_ein[k + 1]
-        length, wrapped, _ = _wrap(a, b, centre, axis, radius, rad2, side, two, t_a, t_b)
+        length, wrapped, turn = _wrap(a, b, centre, axis, radius, rad2, side, two, t_a, t_b)
         if not wrapped:
             continue
         len_ein[s] = length
@@ -248,20 +315,18 @@ def path_kernel(placements, jac, point_frame, point_local, seg_start, seg_muscle
         _point_jacobian(jac[f], r, jc)
         for q in range(nq):
             seg_grad[s, q] = _dot_difference(t_b[0], t_b[1], t_b[2], pj[k + 1], jc, q)
+            if keep_ends:
+                g_stop[s, q] = seg_grad[s, q]
         for i in range(3):
             r[i] = a[i] - o[i]
         _point_jacobian(jac[f], r, jc)
         for q in range(nq):
-            seg_grad[s, q] = seg_grad[s, q] - _dot_difference(t_a[0], t_a[1], t_a[2], pj[k], jc, q)
-    lengths_mt = np.zeros(n_muscles)
-    lengths = np.zeros(n_muscles)
-    grad = np.zeros((n_muscles, nq))
-    for s in range(n_seg):
-        m = seg_muscle[s]
-        if with_lengths:
-            lengths_mt[m] = lengths_mt[m] + len_act[s]
-        if with_gradient:
-            lengths[m] = lengths[m] + len_ein[s]
-            for q in range(nq):
-                grad[m, q] = grad[m, q] + seg_grad[s, q]
-    return lengths_mt, lengths, grad
+            part = _dot_difference(t_a[0], t_a[1], t_a[2], pj[k], jc, q)
+            seg_grad[s, q] = seg_grad[s, q] - part
+            if keep_ends:
+                g_start[s, q] = -part
+        if keep_ends:
+            for i in range(3):
+                leave[s, i], arrive[s, i] = t_a[i], t_b[i]
+            arc[s] = turn
+    return len_act, len_ein, seg_grad, (leave, arrive, g_start, g_stop, arc)

@@ -329,6 +329,35 @@ def test_sheath_friction_lowers_the_fdp_fingertip_force():
         np.testing.assert_allclose(value, ref["EDC_0"][key], rtol=1e-12, atol=1e-15)
 
 
+def test_compiled_sheath_friction_matches_the_numpy_capstan_and_the_pinocchio_right_hand_side():
+    """The compiled capstan (:func:`mbd.path_kernel.effective_path_kernel`, used by the statics and
+    the compiled free dynamics) against the numpy one of :mod:`mbd.path` at random postures, every
+    muscle with its own mu; and one free movement with the compiled and the Pinocchio right-hand
+    side on the same trajectory."""
+    from mbd.forward import simulate_forward
+    from mbd.model import _rot_trans_jac, lengths_and_effective_arms, new_data
+    from mbd.path import effective_gradients
+    from cosim.study_config import MuscleDrive
+    names = ("FDP", "FDS", "FDIm", "FDIL", "EDC", "EI", "FPI", "LUM")
+    rng = np.random.default_rng(3)
+    model = _model([f"mbd.muscles.{n}.sheath_friction={rng.uniform(0.02, 0.3):.3f}" for n in names])
+    data = new_data(model)
+    for _ in range(50):
+        q = rng.uniform(-0.3, 1.5, 3)
+        L, R, A = lengths_and_effective_arms(model, data, q)
+        L0, g0, e0 = effective_gradients(model.path_set, *_rot_trans_jac(model, data, q))
+        np.testing.assert_array_equal(L, L0)
+        np.testing.assert_array_equal(R, -g0)
+        np.testing.assert_allclose(A, -e0, rtol=1e-12, atol=1e-17)
+        assert np.all(np.abs(A) <= np.abs(R) + 1e-15)
+    drive = {"FDP": MuscleDrive(excitation=0.2), "EDC": MuscleDrive(excitation=0.1)}
+    runs = [simulate_forward(model, new_data(model), np.radians([20, 30, 20]), drive, duration=0.05, rhs=rhs)
+            for rhs in ("compiled", "pinocchio")]
+    np.testing.assert_allclose(runs[0].q[-1], runs[1].q[-1], rtol=0, atol=np.radians(1e-3))
+    base = _model()
+    free = simulate_forward(base, new_data(base), np.radians([20, 30, 20]), drive, duration=0.05)
+    assert np.abs(free.q[-1] - runs[0].q[-1]).max() > np.radians(0.05)   # the friction shows
+
 # ---------------------------------------------------------------------------- pulley laxity
 
 @pytest.mark.parametrize("joint", ["mcp", "pip", "dip"])

@@ -247,18 +247,20 @@ def test_compiled_right_hand_side_matches_the_pinocchio_one():
                             mt_lengths(model, data, np.zeros(3)), undriven_act=True)
     mask = np.ones(ms.n)
     mask[ms.index("EDC")] = 0.0
-    args = (chain_arrays(model), model.path_set.kernel_args, ms.kernel_consts, ms.kernel_curves, model.passive_table)
+    args = (chain_arrays(model), model.path_set.kernel_args, ms.kernel_consts, ms.kernel_curves, model.passive_table,
+            np.zeros(ms.n))
     blobs, flags = pack_model(model), np.array([drives.prescribed, drives.acting, mask], dtype=float)
     rng = np.random.default_rng(8)
     for _ in range(200):
         q, v, t = rng.uniform(-0.3, 1.5, 3), rng.normal(size=3), rng.uniform(0, 0.02)
         a, lm = rng.uniform(0, 1, ms.n), rng.uniform(0.5, 1.5, ms.n) * ms.optimal_fiber_length
         extra = friction_torques(model.friction, v) + orl_torques(model.orl, q)
-        dadt, dlm, f, tau, lmt, R = forward_rhs(q, v, a, lm, drives.excitation(t), drives.prescribed, np.zeros(ms.n),
+        dadt, dlm, f, tau, lmt, R, A = forward_rhs(q, v, a, lm, drives.excitation(t), drives.prescribed, np.zeros(ms.n),
                                                 drives.acting, mask, extra, *args)
         dy, *packed = packed_rhs(np.concatenate([q, v, a, lm]), 3, drives.excitation(t), np.zeros(ms.n), extra,
                                  flags, *blobs)
-        for got, expected in zip((dy[6:6 + ms.n], dy[6 + ms.n:], *packed), (dadt, dlm, f, tau, lmt, R)):
+        np.testing.assert_array_equal(A, R)
+        for got, expected in zip((dy[6:6 + ms.n], dy[6 + ms.n:], *packed), (dadt, dlm, f, tau, lmt, R, R)):
             np.testing.assert_array_equal(got, expected)
         lmt2, R2, A2 = lengths_and_effective_arms(model, data, q)
         dadt2, dlm2, f2 = muscle_dynamics(ms, drives, t, a, lm, lmt2, -R2 @ v)
