@@ -9,10 +9,20 @@ them. A study only sees the overrides of the model sections it reads (a multibod
 study ignores ``fem.*``), so an FE effect does not re-run the multibody studies.
 A failed evaluation (a solve that does not converge, an invalid point) is recorded
 with its reason; its rows have no model value.
+
+FE studies (those that take a sweep's warm start) are evaluated from an *anchor*: the
+study at the spec's own config (no point overrides) is solved from rest once, and every
+other point starts each FE solve from the anchor's solution at that posture
+(:class:`cosim.sweep.warm.WarmStart`), so Newton needs a few iterations instead of a
+posture ramp from rest, and every point continues the anchor's equilibrium branch (as a
+sweep does) instead of landing wherever its own ramp leads. The anchor is fixed by the
+spec, not by the order of evaluation, so a record depends on its config and its anchor
+only; its cache key names both.
 """
 from __future__ import annotations
 
 import concurrent.futures as cf
+import copy
 import json
 import logging
 import os
@@ -26,7 +36,9 @@ from ..config import apply_overrides, config_hash, load_raw, validate
 from ..core.errors import ConfigError
 from ..measured import MeasuredRow, residual, value_at
 from ..results import write_json
+from ..studies import study_of
 from ..sweep.cases import Case
+from ..sweep.warm import WarmStart
 
 __all__ = ["StudyRef", "Evaluation", "Evaluator", "sections_read_by"]
 
@@ -92,11 +104,13 @@ class Evaluator:
 
     With ``workers`` > 1 on the local executor, one process pool serves every batch until
     :meth:`close` (or the end of a ``with`` block): spawning fresh interpreters per batch cost
-    seconds per batch, more than the multibody evaluations themselves.
+    seconds per batch, more than the multibody evaluations themselves. ``warm_start``: FE
+    studies start from their anchor's solutions (module docstring); False solves every
+    point from rest.
     """
 
     def __init__(self, studies: Mapping[str, StudyRef], cache_dir: str | None, *, workers: int = 1,
-                 executor: str = "local", scheduler: str | None = None):
+                 executor: str = "local", scheduler: str | None = None, warm_start: bool = True):
         self.studies = dict(studies)
         self.cache_dir = cache_dir
         self.workers, self.executor, self.scheduler = workers, executor, scheduler
@@ -104,6 +118,14 @@ class Evaluator:
         self.cache_hits = 0
         self._memory: dict[str, dict] = {}
         self._raw = {name: load_raw(ref.config) for name, ref in self.studies.items()}
+        #: per FE study the config hash of its anchor and, once solved, the carrier of its solutions
+        self._anchors: dict[str, str] = {}
+        self._carriers: dict[str, WarmStart] = {}
+        if warm_start:
+            for name in self.studies:
+                cfg = self.config_of(name, {})
+                if study_of(cfg).warm_start:
+                    self._anchors[name] = config_hash(cfg)
         self._pool: cf.ProcessPoolExecutor | None = None
         self._stack = ExitStack()
 
@@ -124,9 +146,16 @@ class Evaluator:
         raw = apply_overrides(self._raw[study], {**ref.overrides, **ref.relevant(point)}.items())
         return validate(raw, source=os.path.basename(ref.config), base_dir=os.path.dirname(ref.config))
 
+    def key_of(self, study: str, cfg) -> str:
+        """The cache key of ``study`` at a validated config: its hash, and the anchor it starts from."""
+        key = config_hash(cfg)
+        anchor = self._anchors.get(study)
+        return key if anchor is None or anchor == key else f"{key}-from-{anchor[:16]}"
+
     def evaluate(self, points: Iterable[Mapping[str, Any]]) -> list[Evaluation]:
         """Every study at every point (cached runs reused, the others run, in parallel if asked)."""
         points = [dict(p) for p in points]
+        self._solve_anchors()
         jobs: dict[str, Case] = {}
         keys: list[dict[str, str | None]] = []
         failures: list[dict[str, str]] = []
@@ -138,7 +167,7 @@ class Evaluator:
                 except ConfigError as exc:
                     k[name], f[name] = None, f"invalid point: {exc}"
                     continue
-                key = config_hash(cfg)
+                key = self.key_of(name, cfg)
                 k[name] = key
                 if key not in jobs and self._cached(key) is None:
                     jobs[key] = Case(id=key, base=name, config=ref.config, base_hash=key,
@@ -167,28 +196,48 @@ class Evaluator:
         return out
 
     # -- running and caching --------------------------------------------------------
+    def _solve_anchors(self) -> None:
+        """Solve each FE study's anchor from rest (or rebuild its carrier from the cache)."""
+        from ..sweep.worker import run_step
+        for name, key in self._anchors.items():
+            if name in self._carriers:
+                continue
+            ref = self.studies[name]
+            carrier = WarmStart()
+            arrays = self._cached_solutions(key)
+            if arrays is not None and self._cached(key) is not None:
+                carrier.restore(arrays, key)
+            else:
+                self.evaluations += 1
+                case = Case(id=key, base=name, config=ref.config, base_hash=key, overrides=dict(ref.overrides))
+                record, carrier = run_step(case, carrier)
+                self._store(key, record)
+                self._store_solutions(key, carrier.export(key))
+            self._carriers[name] = carrier
+
     def _run(self, cases: list[Case]) -> Iterable[tuple[str, dict]]:
         if not cases:
             return
         self.evaluations += len(cases)
+        warm = {c.id: self._carriers.get(c.base) for c in cases}
         if self.workers <= 1 or len(cases) == 1:
             from ..sweep.worker import run_case
-            for case in cases:
-                yield case.id, run_case(case)
+            for case in cases:   # a copy: a solve adds its solutions to the carrier it gets
+                yield case.id, run_case(case, copy.deepcopy(warm[case.id]))
             return
         if self.executor == "local" and self.scheduler is None:
             from ..pool import process_pool
             from ..sweep.worker import run_case
             if self._pool is None:
                 self._pool = self._stack.enter_context(process_pool(self.workers))
-            futures = {self._pool.submit(run_case, case): case.id for case in cases}
+            futures = {self._pool.submit(run_case, case, warm[case.id]): case.id for case in cases}
             for future in cf.as_completed(futures):
                 yield futures[future], future.result()
             return
         from ..sweep.executors import executor_for
         run = executor_for(self.executor)
-        for record, _ in run([([c], None) for c in cases], workers=self.workers, warm_start=False,
-                             scheduler=self.scheduler):
+        for record, _ in run([([c], None) for c in cases], workers=self.workers,
+                             warm_start=lambda case: copy.deepcopy(warm[case.id]), scheduler=self.scheduler):
             yield record["id"], record
 
     def _path(self, key: str) -> str | None:
@@ -203,6 +252,19 @@ class Evaluator:
                 self._memory[key] = json.load(fh)
             return self._memory[key]
         return None
+
+    def _cached_solutions(self, key: str) -> dict | None:
+        path = self._path(key)
+        if path and os.path.isfile(path[:-5] + ".warm.npz"):
+            with np.load(path[:-5] + ".warm.npz") as z:
+                return {k: z[k] for k in z.files}
+        return None
+
+    def _store_solutions(self, key: str, arrays: dict) -> None:
+        path = self._path(key)
+        if path:
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            np.savez(path[:-5] + ".warm.npz", **arrays)
 
     def _store(self, key: str, record: dict) -> None:
         keep = {k: record.get(k) for k in ("status", "reason", "failed_cases", "results", "config_hash",

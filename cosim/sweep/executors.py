@@ -30,17 +30,20 @@ log = logging.getLogger(__name__)
 Plan = list[tuple[list[Case], "int | None"]]
 
 
-def _drive(submit: Callable, first_done: Callable[[list], Iterable], plan: Plan, warm_start: bool,
+def _drive(submit: Callable, first_done: Callable[[list], Iterable], plan: Plan,
+           warm_start: "bool | Callable[[Case], WarmStart | None]",
            restore: Callable[[str], "dict | None"] | None = None) -> Iterator[tuple[dict, "dict | None"]]:
     """Submit cases as their chains allow; yield ``(record, warm)`` per finished case.
 
     ``submit(case, carrier) -> future`` of ``(record, carrier)``;
     ``first_done(futures)`` blocks until at least one is done and returns those.
     ``warm`` is what the case added to the carrier (:meth:`WarmStart.export`), or
-    None. ``restore(case_id)`` returns that export for a case finished before a
-    resume (it is not run again, its solutions go into the carrier), else None.
-    Only the futures still running are held (a finished one's carrier is passed on
-    and dropped); they are cancelled if the caller stops early.
+    None. ``warm_start``: each root chain starts with an empty carrier (True), none
+    (False), or ``warm_start(first case)`` (a callable). ``restore(case_id)`` returns
+    that export for a case finished before a resume (it is not run again, its
+    solutions go into the carrier), else None. Only the futures still running are
+    held (a finished one's carrier is passed on and dropped); they are cancelled if
+    the caller stops early.
     """
     children: dict[int, list[int]] = {}
     for i, (_, parent) in enumerate(plan):
@@ -61,9 +64,9 @@ def _drive(submit: Callable, first_done: Callable[[list], Iterable], plan: Plan,
         for child in children.get(chain, ()):  # each axis chain gets its own copy
             advance(child, 0, copy.deepcopy(carrier))
 
-    for i, (_, parent) in enumerate(plan):
+    for i, (cases, parent) in enumerate(plan):
         if parent is None:
-            advance(i, 0, WarmStart() if warm_start else None)
+            advance(i, 0, warm_start(cases[0]) if callable(warm_start) else WarmStart() if warm_start else None)
     try:
         while pending:
             for fut in list(first_done(list(pending))):
@@ -76,7 +79,7 @@ def _drive(submit: Callable, first_done: Callable[[list], Iterable], plan: Plan,
             fut.cancel()
 
 
-def run_local(plan: Plan, *, workers: int, warm_start: bool, scheduler: str | None = None,
+def run_local(plan: Plan, *, workers: int, warm_start: "bool | Callable", scheduler: str | None = None,
               restore: Callable[[str], "dict | None"] | None = None) -> Iterator[tuple[dict, "dict | None"]]:
     """A local process pool (fresh interpreters, so workers share no state with the parent)."""
     if scheduler:
@@ -87,7 +90,7 @@ def run_local(plan: Plan, *, workers: int, warm_start: bool, scheduler: str | No
                           lambda fs: cf.wait(fs, return_when=cf.FIRST_COMPLETED).done, plan, warm_start, restore)
 
 
-def run_dask(plan: Plan, *, workers: int, warm_start: bool, scheduler: str | None = None,
+def run_dask(plan: Plan, *, workers: int, warm_start: "bool | Callable", scheduler: str | None = None,
              restore: Callable[[str], "dict | None"] | None = None) -> Iterator[tuple[dict, "dict | None"]]:
     """Dask distributed: an existing scheduler (``scheduler`` address) or a LocalCluster of ``workers``."""
     try:
