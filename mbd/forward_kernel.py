@@ -7,8 +7,10 @@ arithmetic. Here one compiled call does it all but the articulated-body algorith
 (``pin.aba``, called once): the world placements of the joints and path frames of the
 serial chain of revolute joints (Rodrigues' formula, as Pinocchio's
 ``JointModelRevoluteUnaligned``), the world-aligned frame Jacobians (column k: the joint's
-world axis w_k and w_k x (p - p_k)), the paths (:func:`mbd.path_kernel.path_kernel`), the
-muscles (:func:`mbd.muscle_kernel.muscle_rhs`) and tau = R^T f + passive. The kinematics agree
+world axis w_k and w_k x (p - p_k)), the paths (:func:`mbd.path_kernel.path_kernel`, or
+:func:`mbd.path_kernel.effective_path_kernel` with sheath friction), the muscles
+(:func:`mbd.muscle_kernel.muscle_rhs`) and tau = A^T f + passive (A: the effective moment
+arms, R itself without sheath friction). The kinematics agree
 with Pinocchio's to rounding (checked in the tests), not bit for bit, so the trajectories agree
 with those of the Pinocchio-based right-hand side to the integrator's tolerance.
 

@@ -214,7 +214,8 @@ def effective_gradients(ps: PathSet, rot: np.ndarray, trans: np.ndarray,
     The last is sum over segment ends of (tension there / muscle force) times
     that end's part of dl/dq, so the joint torques of muscle forces f are
     ``-egrad.T @ f`` (the capstan model of the module docstring; equal to dl/dq
-    with every mu 0). Arguments as :func:`lengths_and_gradients`.
+    with every mu 0). Arguments as :func:`lengths_and_gradients`. The numpy reference of
+    :func:`mbd.path_kernel.effective_path_kernel`, which the models use.
     """
     mu = np.zeros(ps.n_muscles) if ps.sheath_friction is None else ps.sheath_friction
     ends: list = []

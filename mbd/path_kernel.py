@@ -4,7 +4,11 @@ The same rules as :mod:`mbd.path` (straight segments, cylinder wraps with a quad
 all muscles in one call, giving in one pass
 
 * the lengths as :func:`mbd.path.path_length` computes them (``mt_lengths``),
-* the lengths and ``dl/dq`` as :func:`mbd.path.lengths_and_gradients` computes them.
+* the lengths and ``dl/dq`` as :func:`mbd.path.lengths_and_gradients` computes them,
+
+and (:func:`effective_path_kernel`) the sheath-friction weighted gradient of
+:func:`mbd.path.effective_gradients`, which sums the segment ends in another order and so
+agrees to rounding (1e-12 relative, tested), not bit for bit.
 
 The two length computations of :mod:`mbd.path` differ in the last bit (Pinocchio's
 ``SE3.act`` for the via points in one, an ``einsum`` in the other), and both are kept

@@ -190,17 +190,20 @@ def test_a_base_parameter_no_row_sees_stays_put_with_its_whole_range(tmp_path):
 
 
 def test_fe_evaluations_start_from_the_anchor_and_reach_the_cold_equilibrium(tmp_path):
-    """An FE study is solved from rest once at the spec's own config (the anchor); every other
-    point starts from the anchor's solutions: far fewer Newton iterations, the strains of a cold
-    solve within the ramp's path dependence, and a cache key naming the anchor. A second evaluator on the same cache rebuilds the
-    anchor's carrier from the cache instead of solving it again."""
+    """An FE study is solved once at the spec's own config (the anchor), every solve from rest;
+    every other point starts from the anchor's solutions: far fewer Newton iterations, the
+    strains of a cold solve within the ramp's path dependence, and a cache key naming the
+    anchor. A second evaluator on the same cache rebuilds the anchor's carrier from the cache
+    instead of solving it again, and computes a point as the first one did, to the bit."""
+    import shutil
     from cosim.discovery.evaluate import Evaluator, StudyRef
     postures = [{"name": "p2", "posture_deg": {"mcp": 0, "pip": 30, "dip": 20}},
                 {"name": "p7", "posture_deg": {"mcp": 60, "pip": 30, "dip": 20}}]
     ref = StudyRef("strain", os.path.join(CONFIGS, "validate_strain.yaml"),
                    {"fem.mesh.size_mm": 3.0, "study.write_fields": False, "study.postures": postures}, "fe_strain")
-    point = {"fem.regions.lateral_bands.modulus_MPa": 1.2 * cosim.load_config(ref.config).fem.regions[
-        "lateral_bands"].modulus * 1e-6}
+    modulus = cosim.load_config(ref.config).fem.regions["lateral_bands"].modulus * 1e-6
+    point = {"fem.regions.lateral_bands.modulus_MPa": 1.2 * modulus}
+    other = {"fem.regions.lateral_bands.modulus_MPa": 0.9 * modulus}
 
     def strains(ev):
         rec = ev.records["strain"]
@@ -209,11 +212,15 @@ def test_fe_evaluations_start_from_the_anchor_and_reach_the_cold_equilibrium(tmp
 
     runs = {}
     for warm in (True, False):
-        with Evaluator({"strain": ref}, str(tmp_path / f"cache_{warm}"), warm_start=warm) as evaluator:
-            anchor, moved = evaluator.evaluate([{}, point])
-            runs[warm] = (strains(anchor), strains(moved), evaluator.evaluations)
-            keys = sorted(os.listdir(tmp_path / f"cache_{warm}"))
+        cache = tmp_path / f"cache_{warm}"
+        with Evaluator({"strain": ref}, str(cache), warm_start=warm) as evaluator:
+            anchor, moved, *rest = evaluator.evaluate([{}, point, other] if warm else [{}, point])
+            runs[warm] = (strains(anchor), strains(moved), evaluator.evaluations, evaluator.cache_hits)
+            if warm:
+                other_first = strains(rest[0])[0]
+        keys = sorted(os.listdir(cache))
         assert any("-from-" in k for k in keys) == warm, keys
+        assert any(k.endswith("-anchor.warm.npz") for k in keys) == warm, keys
     (a_warm, _), (m_warm, n_warm) = runs[True][0], runs[True][1]
     (a_cold, _), (m_cold, n_cold) = runs[False][0], runs[False][1]
     np.testing.assert_array_equal(a_warm, a_cold)             # the anchor itself is solved from rest
@@ -221,8 +228,13 @@ def test_fe_evaluations_start_from_the_anchor_and_reach_the_cold_equilibrium(tmp
     # the number of posture steps changes: docs/validation.md, slip strains)
     np.testing.assert_allclose(m_warm, m_cold, rtol=0, atol=0.03)
     assert n_warm < 0.5 * n_cold, (n_warm, n_cold)
-    assert runs[True][2] == 2                                   # the anchor and the point, once each
+    assert runs[True][2:] == (3, 0)                           # the anchor and two points, once each
+    # a new evaluator on the cache: the anchor's carrier comes from the cache, the point is computed again
+    for name in os.listdir(tmp_path / "cache_True"):
+        if "-from-" in name:
+            os.remove(tmp_path / "cache_True" / name)
+    shutil.rmtree(tmp_path / "cache_False")
     with Evaluator({"strain": ref}, str(tmp_path / "cache_True")) as evaluator:
-        again = evaluator.evaluate([point])[0]
-        assert evaluator.evaluations == 0 and evaluator.cache_hits == 1
-        np.testing.assert_array_equal(strains(again)[0], m_warm)
+        again = evaluator.evaluate([other])[0]
+        assert evaluator.evaluations == 1 and evaluator.cache_hits == 0
+        np.testing.assert_array_equal(strains(again)[0], other_first)

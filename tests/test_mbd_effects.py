@@ -335,6 +335,7 @@ def test_compiled_sheath_friction_matches_the_numpy_capstan_and_the_pinocchio_ri
     muscle with its own mu; and one free movement with the compiled and the Pinocchio right-hand
     side on the same trajectory."""
     from mbd.forward import simulate_forward
+    from mbd.forward_kernel import pack_model, packed_rhs
     from mbd.model import _rot_trans_jac, lengths_and_effective_arms, new_data
     from mbd.path import effective_gradients
     from cosim.study_config import MuscleDrive
@@ -342,6 +343,8 @@ def test_compiled_sheath_friction_matches_the_numpy_capstan_and_the_pinocchio_ri
     rng = np.random.default_rng(3)
     model = _model([f"mbd.muscles.{n}.sheath_friction={rng.uniform(0.02, 0.3):.3f}" for n in names])
     data = new_data(model)
+    blobs = pack_model(model)
+    flags = np.array([np.zeros(model.muscles.n), np.ones(model.muscles.n), np.ones(model.muscles.n)])
     for _ in range(50):
         q = rng.uniform(-0.3, 1.5, 3)
         L, R, A = lengths_and_effective_arms(model, data, q)
@@ -350,6 +353,13 @@ def test_compiled_sheath_friction_matches_the_numpy_capstan_and_the_pinocchio_ri
         np.testing.assert_array_equal(R, -g0)
         np.testing.assert_allclose(A, -e0, rtol=1e-12, atol=1e-17)
         assert np.all(np.abs(A) <= np.abs(R) + 1e-15)
+        y = np.concatenate([q, np.zeros(3), np.full(model.muscles.n, 0.1), model.muscles.optimal_fiber_length])
+        n = model.muscles.n
+        *_, R_k, A_k = packed_rhs(y, 3, np.zeros(n), np.zeros(n), np.zeros(3), flags, *blobs)
+        # the compiled chain kinematics agree with Pinocchio's to rounding
+        np.testing.assert_allclose(R_k, R, rtol=1e-12, atol=1e-17)
+        np.testing.assert_allclose(A_k, A, rtol=1e-12, atol=1e-17)
+        assert np.abs(A_k - R_k).max() > 1e-5                        # the capstan branch, not R
     drive = {"FDP": MuscleDrive(excitation=0.2), "EDC": MuscleDrive(excitation=0.1)}
     runs = [simulate_forward(model, new_data(model), np.radians([20, 30, 20]), drive, duration=0.05, rhs=rhs)
             for rhs in ("compiled", "pinocchio")]

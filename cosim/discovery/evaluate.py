@@ -11,13 +11,15 @@ A failed evaluation (a solve that does not converge, an invalid point) is record
 with its reason; its rows have no model value.
 
 FE studies (those that take a sweep's warm start) are evaluated from an *anchor*: the
-study at the spec's own config (no point overrides) is solved from rest once, and every
-other point starts each FE solve from the anchor's solution at that posture
-(:class:`cosim.sweep.warm.WarmStart`), so Newton needs a few iterations instead of a
-posture ramp from rest, and every point continues the anchor's equilibrium branch (as a
-sweep does) instead of landing wherever its own ramp leads. The anchor is fixed by the
-spec, not by the order of evaluation, so a record depends on its config and its anchor
-only; its cache key names both.
+study at the spec's own config (no point overrides) is solved once, every solve from
+rest, and every other point starts each FE solve from the anchor's solution at that
+posture (:class:`cosim.sweep.warm.WarmStart`), so Newton needs a few iterations instead
+of a posture ramp from rest, and every point continues the anchor's equilibrium branch
+(as a sweep does) instead of landing wherever its own ramp leads. The anchor is fixed by
+the spec, not by the order of evaluation, so a record depends on its config and its
+anchor only; its cache key names both (the anchor's own: ``<hash>-anchor``). The anchor
+is solved in this process when a batch first needs it; its solutions are cached beside
+its record.
 """
 from __future__ import annotations
 
@@ -26,6 +28,7 @@ import copy
 import json
 import logging
 import os
+import zipfile
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping, Sequence
@@ -105,8 +108,8 @@ class Evaluator:
     With ``workers`` > 1 on the local executor, one process pool serves every batch until
     :meth:`close` (or the end of a ``with`` block): spawning fresh interpreters per batch cost
     seconds per batch, more than the multibody evaluations themselves. ``warm_start``: FE
-    studies start from their anchor's solutions (module docstring); False solves every
-    point from rest.
+    studies start from their anchor's solutions (module docstring); False runs every
+    point as ``cosim run`` would.
     """
 
     def __init__(self, studies: Mapping[str, StudyRef], cache_dir: str | None, *, workers: int = 1,
@@ -150,12 +153,13 @@ class Evaluator:
         """The cache key of ``study`` at a validated config: its hash, and the anchor it starts from."""
         key = config_hash(cfg)
         anchor = self._anchors.get(study)
-        return key if anchor is None or anchor == key else f"{key}-from-{anchor[:16]}"
+        if anchor is None:
+            return key
+        return f"{key}-anchor" if anchor == key else f"{key}-from-{anchor[:16]}"
 
     def evaluate(self, points: Iterable[Mapping[str, Any]]) -> list[Evaluation]:
         """Every study at every point (cached runs reused, the others run, in parallel if asked)."""
         points = [dict(p) for p in points]
-        self._solve_anchors()
         jobs: dict[str, Case] = {}
         keys: list[dict[str, str | None]] = []
         failures: list[dict[str, str]] = []
@@ -170,11 +174,12 @@ class Evaluator:
                 key = self.key_of(name, cfg)
                 k[name] = key
                 if key not in jobs and self._cached(key) is None:
-                    jobs[key] = Case(id=key, base=name, config=ref.config, base_hash=key,
-                                     overrides={**ref.overrides, **ref.relevant(point)})
+                    jobs[key] = self._case(name, key, point)
             keys.append(k)
             failures.append(f)
-        for key, record in self._run(list(jobs.values())):
+        computed = set(jobs)
+        self._solve_anchors({case.base for case in jobs.values()})
+        for key, record in self._run([c for c in jobs.values() if self._cached(c.id) is None]):
             self._store(key, record)
         out = []
         for point, k, f in zip(points, keys, failures):
@@ -183,7 +188,7 @@ class Evaluator:
                 if key is None:
                     continue
                 rec = self._cached(key)
-                if key not in jobs:
+                if key not in computed:
                     self.cache_hits += 1
                 if rec is None or rec["status"] == "failed":
                     f[name] = (rec or {}).get("reason", "no record")
@@ -196,23 +201,29 @@ class Evaluator:
         return out
 
     # -- running and caching --------------------------------------------------------
-    def _solve_anchors(self) -> None:
-        """Solve each FE study's anchor from rest (or rebuild its carrier from the cache)."""
+    def _case(self, study: str, key: str, point: Mapping[str, Any]) -> Case:
+        ref = self.studies[study]
+        return Case(id=key, base=study, config=ref.config, base_hash=key,
+                    overrides={**ref.overrides, **ref.relevant(point)})
+
+    def _solve_anchors(self, studies: set[str]) -> None:
+        """Solve the anchor of each FE study in ``studies`` (or rebuild its carrier from the cache)."""
         from ..sweep.worker import run_step
-        for name, key in self._anchors.items():
-            if name in self._carriers:
-                continue
-            ref = self.studies[name]
+        for name in sorted(studies & set(self._anchors) - set(self._carriers)):
+            key = self.key_of(name, self.config_of(name, {}))
             carrier = WarmStart()
             arrays = self._cached_solutions(key)
             if arrays is not None and self._cached(key) is not None:
                 carrier.restore(arrays, key)
             else:
                 self.evaluations += 1
-                case = Case(id=key, base=name, config=ref.config, base_hash=key, overrides=dict(ref.overrides))
-                record, carrier = run_step(case, carrier)
+                record, carrier = run_step(self._case(name, key, {}), WarmStart(offer=False))
+                if record["status"] != "ok":
+                    log.warning("the anchor of %s did not solve (%s): its points start from rest", name,
+                                record.get("reason"))
                 self._store(key, record)
                 self._store_solutions(key, carrier.export(key))
+                carrier.offer = True
             self._carriers[name] = carrier
 
     def _run(self, cases: list[Case]) -> Iterable[tuple[str, dict]]:
@@ -253,18 +264,28 @@ class Evaluator:
             return self._memory[key]
         return None
 
+    def _solutions_path(self, key: str) -> str | None:
+        return os.path.join(self.cache_dir, f"{key}.warm.npz") if self.cache_dir else None
+
     def _cached_solutions(self, key: str) -> dict | None:
-        path = self._path(key)
-        if path and os.path.isfile(path[:-5] + ".warm.npz"):
-            with np.load(path[:-5] + ".warm.npz") as z:
+        """The anchor solutions cached under ``key``, or None (absent or unreadable: solve again)."""
+        path = self._solutions_path(key)
+        if not path or not os.path.isfile(path):
+            return None
+        try:
+            with np.load(path) as z:
                 return {k: z[k] for k in z.files}
-        return None
+        except (OSError, ValueError, zipfile.BadZipFile) as exc:
+            log.warning("unreadable anchor solutions %s (%s): solving the anchor again", path, exc)
+            return None
 
     def _store_solutions(self, key: str, arrays: dict) -> None:
-        path = self._path(key)
-        if path:
+        path = self._solutions_path(key)
+        if path:   # written aside and renamed, so an interrupt never leaves a cut file
             os.makedirs(os.path.dirname(path), exist_ok=True)
-            np.savez(path[:-5] + ".warm.npz", **arrays)
+            with open(path + ".tmp", "wb") as fh:
+                np.savez(fh, **arrays)
+            os.replace(path + ".tmp", path)
 
     def _store(self, key: str, record: dict) -> None:
         keep = {k: record.get(k) for k in ("status", "reason", "failed_cases", "results", "config_hash",

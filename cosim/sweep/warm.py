@@ -60,8 +60,10 @@ class WarmStart:
     resumed sweep rebuilds the carrier of its unfinished chains exactly.
     """
 
-    def __init__(self, across_postures: float = 0.0, same_joints: tuple[str, ...] = ()) -> None:
+    def __init__(self, across_postures: float = 0.0, same_joints: tuple[str, ...] = (), *,
+                 offer: bool = True) -> None:
         self._point: dict[str, Any] = {}
+        self.offer = offer   # False: collect the solutions only, every solve from rest
         self._case: str | None = None
         self._entries: dict[tuple, list[_Entry]] = {}   # (mesh fingerprint, posture key) -> oldest first
         self.across_postures, self.same_joints = float(across_postures), tuple(same_joints)
@@ -78,6 +80,8 @@ class WarmStart:
         that, the ``same_joints`` at equal angles): its deviations from the bones' rigid motion
         carried to this posture.
         """
+        if not self.offer:
+            return None
         mesh = _fingerprint(model)
         entries = self._entries.get((mesh, _posture_key(posture)), [])[::-1]
         if not entries and self.across_postures > 0:
