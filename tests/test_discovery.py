@@ -238,3 +238,29 @@ def test_fe_evaluations_start_from_the_anchor_and_reach_the_cold_equilibrium(tmp
         again = evaluator.evaluate([other])[0]
         assert evaluator.evaluations == 1 and evaluator.cache_hits == 0
         np.testing.assert_array_equal(strains(again)[0], other_first)
+
+
+def test_a_candidate_failing_only_the_screens_adequacy_is_judged_on_its_refit():
+    """Large effect, precise data: the interpolated signature leaves a misfit beyond noise although
+    the evidence is overwhelming. The decision keeps the candidate and asks for the refit's chi^2
+    (the workflow names it only if that is within the adequacy limit); a candidate failing the
+    evidence gate stays unnamed."""
+    from cosim.discovery.decide import calibrate, decide, simulate_null
+    from cosim.discovery.library import candidates
+    from cosim.discovery.screen import Curve, Screen
+    rng = np.random.default_rng(0)
+    n = 60
+    cand = candidates(["pulley_laxity"], ("FDP",))[0]
+    shape = rng.standard_normal(n)
+    curve = Curve(cand, np.array([0.0, 3.0, 6.0]), np.array([0 * shape, 30 * shape, 60 * shape]))
+    screen = Screen(np.zeros((n, 0)), np.arange(n) % 5)
+    null = simulate_null(screen, [curve], 2000, rng)
+    thresholds = calibrate(null, 0.05, 0)
+    bent = rng.standard_normal(n)       # what the linear interpolation misses (a curved response)
+    r0 = -(40 * shape + 2.0 * bent) + rng.standard_normal(n)
+    s = screen.score(curve, r0[None, :])
+    d = decide([s], np.array([1.0]), [curve], screen, null, thresholds)
+    assert d.winner == 0 and d.recheck_adequacy and not d.gates["passed"]["adequacy"]
+    assert d.gates["chi2_after"] > d.gates["adequacy_limit"]
+    weak = screen.score(curve, rng.standard_normal((1, n)) + 2.0 * bent)
+    assert decide([weak], np.array([1.0]), [curve], screen, null, thresholds).winner is None

@@ -10,7 +10,12 @@ The best candidate (highest inclusion probability) is named only if it passes ev
   (improvement > 0);
 * adequacy: the residual left after adding it is consistent with noise: its chi^2 is
   below the 99.9 % quantile of the same candidate's chi^2 on the no-effect datasets
-  (an effect that explains only part of a large misfit is not the missing effect).
+  (an effect that explains only part of a large misfit is not the missing effect). The
+  screen's response between evaluated amplitudes is interpolated, and with a large
+  effect on precise data the interpolation error alone can exceed that limit; so a
+  candidate that passes the other gates but not this one is decided on the chi^2 of its
+  nonlinear refit (the model itself at the fitted amplitude) instead
+  (``Decision.recheck_adequacy``).
 
 One evidence gate rather than several calibrated ones keeps the power: every extra
 gate at a calibrated quantile costs detections at the same false-discovery rate.
@@ -110,6 +115,7 @@ class Decision:
     reason: str
     gates: dict = field(default_factory=dict)
     cluster: tuple[int, ...] = ()
+    recheck_adequacy: bool = False         # the screen's adequacy failed: judge the refit's chi^2
 
 
 def decide(data: list[CandidateScores], inclusion: np.ndarray, curves: list[Curve], screen: Screen,
@@ -124,8 +130,8 @@ def decide(data: list[CandidateScores], inclusion: np.ndarray, curves: list[Curv
              "cv_improvement": bool(s.cv_improvement[0] > thresholds.cv_improvement),
              "adequacy": bool(s.chi2[0] <= adequacy_limit)}
     info = {"candidate": k, "passed": gates, "chi2_after": float(s.chi2[0]), "adequacy_limit": adequacy_limit}
-    if not all(gates.values()):
-        failed = [g for g, ok in gates.items() if not ok]
+    failed = [g for g, ok in gates.items() if not ok]
+    if failed and failed != ["adequacy"]:
         return Decision(None, f"best candidate failed the gate(s) {', '.join(failed)}", info)
     response = screen.perp(curves[k].at(np.array([s.amplitude[0]])))[0]
     cluster = []
@@ -136,4 +142,7 @@ def decide(data: list[CandidateScores], inclusion: np.ndarray, curves: list[Curv
         denom = np.linalg.norm(response) * np.linalg.norm(other)
         if denom > 0 and abs(response @ other) / denom >= CLUSTER_COSINE:
             cluster.append(j)
+    if failed:
+        return Decision(k, "passed the evidence and prediction gates; adequacy judged on the refit", info,
+                        tuple(cluster), recheck_adequacy=True)
     return Decision(k, "passed every gate", info, tuple(cluster))
