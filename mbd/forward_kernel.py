@@ -188,10 +188,9 @@ def pack_model(model) -> tuple[np.ndarray, np.ndarray]:
     passed to a compiled function costs ~0.3 us per call; there are 17). The int array starts
     with a header: per array its offset and three dimensions."""
     jparent, jdata, fjoint, fdata = chain_arrays(model)
-    point_frame, point_local, seg_start, seg_muscle, n_muscles, wrap_index, wrap_data, two = \
-        model.path_set.kernel_args
-    (consts, scalars), (c, d, p) = model.muscles.kernel_consts, model.muscles.kernel_curves
     ps = model.path_set
+    point_frame, point_local, seg_start, seg_muscle, n_muscles, wrap_index, wrap_data, two = ps.kernel_args
+    (consts, scalars), (c, d, p) = model.muscles.kernel_consts, model.muscles.kernel_curves
     mu = np.zeros(n_muscles) if ps.sheath_friction is None else ps.sheath_friction
     floats = (jdata, fdata, point_local, wrap_data, two, consts, scalars, c, d, p, model.passive_table, mu)
     ints = (jparent, fjoint, point_frame, seg_start, seg_muscle, wrap_index)

@@ -210,20 +210,19 @@ class Evaluator:
         """Solve the anchor of each FE study in ``studies`` (or rebuild its carrier from the cache)."""
         from ..sweep.worker import run_step
         for name in sorted(studies & set(self._anchors) - set(self._carriers)):
-            key = self.key_of(name, self.config_of(name, {}))
-            carrier = WarmStart()
-            arrays = self._cached_solutions(key)
-            if arrays is not None and self._cached(key) is not None:
-                carrier.restore(arrays, key)
-            else:
+            key = f"{self._anchors[name]}-anchor"     # key_of at the spec's own config
+            arrays = self._cached_solutions(key) if self._cached(key) is not None else None
+            if arrays is None:
                 self.evaluations += 1
-                record, carrier = run_step(self._case(name, key, {}), WarmStart(offer=False))
+                record, collected = run_step(self._case(name, key, {}), WarmStart(offer=False))
                 if record["status"] != "ok":
                     log.warning("the anchor of %s did not solve (%s): its points start from rest", name,
                                 record.get("reason"))
                 self._store(key, record)
-                self._store_solutions(key, carrier.export(key))
-                carrier.offer = True
+                arrays = collected.export(key)
+                self._store_solutions(key, arrays)
+            carrier = WarmStart()   # from the export in either case, so a rerun offers the same guesses
+            carrier.restore(arrays, key)
             self._carriers[name] = carrier
 
     def _run(self, cases: list[Case]) -> Iterable[tuple[str, dict]]:

@@ -220,20 +220,21 @@ def run_discovery(source: str | dict, out_dir: str, *, workers: int = 1, executo
             gain = base.chi2 - corrected.chi2
             expected = float(data_scores[decision.winner].delta_chi2[0])
             refit_bf = float(data_scores[decision.winner].log_bf[0]) + 0.5 * (gain - expected)
-            decision.gates["refit"] = {"delta_chi2": gain, "screen_delta_chi2": expected, "log_bf": refit_bf}
             limit = decision.gates["adequacy_limit"]
-            if decision.recheck_adequacy:
-                decision.gates["refit"]["adequacy"] = bool(corrected.chi2 <= limit)
+            adequate = bool(corrected.chi2 <= limit)
+            decision.gates["refit"] = {"delta_chi2": gain, "screen_delta_chi2": expected, "log_bf": refit_bf,
+                                       "adequacy": adequate}
+            rejected = None
             if not corrected.success or corrected.chi2 >= base.chi2 or refit_bf < thresholds.log_bf:
-                notes.append(f"{named.name} passed the screening but its nonlinear refit did not confirm it "
-                             f"(chi2 {base.chi2:.1f} -> {corrected.chi2:.1f}); named none")
-                decision = Decision(None, "the refit did not confirm the screened candidate", decision.gates)
-                named, corrected = None, base
-            elif decision.recheck_adequacy and corrected.chi2 > limit:
-                notes.append(f"{named.name} leaves more than noise after its refit (chi2 {corrected.chi2:.1f} "
-                             f"above the adequacy limit {limit:.1f}); named none")
-                decision = Decision(None, "best candidate failed the gate(s) adequacy (after its refit)",
-                                    decision.gates)
+                rejected = ("the refit did not confirm the screened candidate",
+                            f"its nonlinear refit did not confirm it (chi2 {base.chi2:.1f} -> {corrected.chi2:.1f})")
+            elif decision.recheck_adequacy and not adequate:
+                rejected = ("best candidate failed the gate(s) adequacy (after its refit)",
+                            f"it leaves more than noise after its refit (chi2 {corrected.chi2:.1f} above the "
+                            f"adequacy limit {limit:.1f})")
+            if rejected is not None:
+                notes.append(f"{named.name} passed the screening but {rejected[1]}; named none")
+                decision = Decision(None, rejected[0], decision.gates)
                 named, corrected = None, base
             else:
                 if decision.recheck_adequacy:
