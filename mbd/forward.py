@@ -21,7 +21,7 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from .drives import resolve_drives
-from .forward_kernel import pack_model, packed_rhs
+from .forward_kernel import pack_model, packed_rhs, packed_rhs_rows
 from .friction import friction_torques
 from .isometric import muscle_dynamics
 from .ligaments import orl_torques
@@ -93,7 +93,7 @@ def simulate_forward(model: FingerModel, data: FingerData, q0: np.ndarray, drive
     y0 = np.concatenate([q0, np.zeros(nq) if v0 is None else v0, a0, lm0])
     torque_mask = np.array([nm not in replace_muscles for nm in ms.names], float)
     system = _System(model, data, drives, torque_mask, external_torque, rhs)
-    evaluate, ydot, counter = system.evaluate, system.ydot, system.counter
+    ydot, counter = system.ydot, system.counter
     jac = system.jacobian
 
     t_eval = np.arange(0.0, duration + 0.5 * icfg.output_interval, icfg.output_interval)
@@ -105,7 +105,7 @@ def simulate_forward(model: FingerModel, data: FingerData, q0: np.ndarray, drive
         sol = solve_ivp(ydot, (t0, t0 + duration), y0, method=icfg.method, max_step=icfg.max_step, t_eval=t_eval,
                         jac=jac if jacobian == "structured" else None, **tol)
         t_out, Y, success, message = sol.t, sol.y.T, bool(sol.success), str(sol.message)
-    forces = np.array([evaluate(t, y)[1] for t, y in zip(t_out, Y)]).reshape(len(t_out), n)
+    forces = system.forces(t_out, Y).reshape(len(t_out), n)
     log.info("forward dynamics: %s after %d rhs evaluations (%d Jacobians)", message, counter["rhs"],
              counter["jac"])
     return ForwardResult(t=t_out, q=Y[:, :nq], v=Y[:, nq:2 * nq], activation=Y[:, 2 * nq:2 * nq + n],
@@ -182,9 +182,41 @@ class _System:
     def ydot(self, t: float, y: np.ndarray) -> np.ndarray:
         return self.rhs_of(t, y)[0]
 
+    def rhs_rows(self, t: float, Y: np.ndarray):
+        """:meth:`rhs_of` at each row of Y (one compiled call): the dy/dt rows and the path
+        quantities of the first row."""
+        if not self.compiled:
+            out = [self.rhs_of(t, y) for y in Y]
+            return np.array([o[0] for o in out]), out[0][1]
+        m = len(Y)
+        self.counter["rhs"] += m
+        model, nq = self.model, self.model.nq
+        if model.friction is None and model.orl is None and self.external_torque is None:
+            extra = np.zeros((m, nq))
+        else:
+            extra = np.array([_extra_torques(model, self.external_torque, t, y[:nq], y[nq:2 * nq]) for y in Y])
+        excitation, force = np.empty((m, model.muscles.n)), np.empty((m, model.muscles.n))
+        excitation[:] = self.drives.excitation(t)
+        force[:] = self.drives.force(t) if self.drives.prescribed.any() else self.no_force
+        DY, _, tau, *path = packed_rhs_rows(Y, nq, excitation, force, extra, self.flags, *self.blobs)
+        for r in range(len(Y)):
+            DY[r, nq:2 * nq] = pin.aba(model.pin_model, self.data.pin_data, Y[r, :nq], Y[r, nq:2 * nq], tau[r])
+        return DY, path
+
+    def forces(self, t: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """Tendon forces at the states Y (rows) at times t; they do not depend on joint torques."""
+        if not self.compiled:
+            return np.array([self.evaluate(ti, y)[1] for ti, y in zip(t, Y)])
+        drives = self.drives
+        force = (np.array([drives.force(ti) for ti in t]) if drives.prescribed.any()
+                 else np.zeros((len(t), self.model.muscles.n)))
+        excitation = np.array([drives.excitation(ti) for ti in t]).reshape(len(t), -1)
+        return packed_rhs_rows(np.ascontiguousarray(Y), self.model.nq, excitation, force,
+                               np.zeros((len(t), self.model.nq)), self.flags, *self.blobs)[1]
+
     def jacobian(self, t: float, y: np.ndarray) -> np.ndarray:
         self.counter["jac"] += 1
-        return _structured_jacobian(self.model, self.data, self.model.muscles, self.drives, self.rhs_of, t, y,
+        return _structured_jacobian(self.model, self.data, self.model.muscles, self.drives, self.rhs_rows, t, y,
                                     self.torque_mask)
 
 
@@ -200,7 +232,7 @@ def _extra_torques(model: FingerModel, external_torque, t: float, q: np.ndarray,
     return tau
 
 
-def _structured_jacobian(model: FingerModel, data: FingerData, ms, drives, rhs_of, t: float,
+def _structured_jacobian(model: FingerModel, data: FingerData, ms, drives, rhs_rows, t: float,
                          y: np.ndarray, torque_mask: np.ndarray) -> np.ndarray:
     """d(rhs)/dy of the state [q, v, a, l_M] from 2 nq right-hand sides and two muscle passes.
 
@@ -213,19 +245,20 @@ def _structured_jacobian(model: FingerModel, data: FingerData, ms, drives, rhs_o
     error changes the step sequence, not the accuracy the tolerances demand.
     """
     nq, n = model.nq, ms.n
-    f0, (lmt, R, A) = rhs_of(t, y)
+    cols = np.arange(2 * nq)
+    h_qv = _SQRT_EPS * np.maximum(np.abs(y[:2 * nq]), 1e-2)
+    Y = np.tile(y, (2 * nq + 1, 1))     # y, then y with one q or v stepped per row
+    Y[1 + cols, cols] += h_qv
+    DY, (lmt, R, A) = rhs_rows(t, Y)
     J = np.zeros((y.size, y.size))
-    for j in range(2 * nq):
-        h = _SQRT_EPS * max(abs(y[j]), 1e-2)
-        yp = y.copy()
-        yp[j] += h
-        J[:, j] = (rhs_of(t, yp)[0] - f0) / h
+    J[:, :2 * nq] = ((DY[1:] - DY[0]) / h_qv[:, None]).T
     q, v = y[:nq], y[nq:2 * nq]
     a, lm = y[2 * nq:2 * nq + n], y[2 * nq + n:]
     vmt = -R @ v
     base = muscle_dynamics(ms, drives, t, a, lm, lmt, vmt)
     minv = pin.computeMinverse(model.pin_model, data.pin_data, q)
-    minv = np.triu(minv) + np.triu(minv, 1).T
+    lower = np.tril_indices(nq, -1)
+    minv[lower] = minv.T[lower]                  # Pinocchio fills the upper triangle
     gain = minv @ (A.T * torque_mask)            # d(qddot)/df, (nq, n)
     rows = np.arange(n)
     for block, x in ((0, a), (1, lm)):

@@ -34,7 +34,7 @@ from .model import _passive_kernel
 from .muscle_kernel import muscle_rhs
 from .path_kernel import effective_path_kernel, path_kernel
 
-__all__ = ["chain_arrays", "chain_frames", "forward_rhs", "pack_model", "packed_rhs"]
+__all__ = ["chain_arrays", "chain_frames", "forward_rhs", "pack_model", "packed_rhs", "packed_rhs_rows"]
 
 
 def chain_arrays(model) -> tuple:
@@ -224,10 +224,9 @@ def _i(ib, k):
 
 
 @numba.njit(cache=True)
-def packed_rhs(y, nq, excitation, prescribed_force, tau_extra, flags, fb, ib):
-    """:func:`forward_rhs` on the state y = [q, v, a, l_M] with the arrays of :func:`pack_model`;
-    ``flags`` rows: prescribed, acting, torque mask (as floats). Returns (dy/dt with the
-    accelerations left at zero, forces, joint torques, lengths, moment arms, effective arms)."""
+def _unpack(fb, ib):
+    """The arrays of :func:`pack_model` as :func:`forward_rhs` takes them: (chain, paths, consts,
+    curves, passive table, mu)."""
     n_f = len(_FLOATS)
     x, a0, a1, _ = _f(fb, ib, 0)
     jdata = x.reshape(a0, a1)
@@ -258,17 +257,53 @@ def packed_rhs(y, nq, excitation, prescribed_force, tau_extra, flags, fb, ib):
     xi, b0, b1 = _i(ib, 5)
     wrap_index = xi.reshape(b0, b1)
     n = ib[4 * (n_f + len(_INTS))]
+    return ((jparent, jdata, fjoint, fdata), (point_frame, point_local, seg_start, seg_muscle, n, wrap_index,
+                                              wrap_data, two), (consts, scalars), (c, d, p), passive, mu)
+
+
+@numba.njit(cache=True)
+def _packed_row(y, nq, excitation, prescribed_force, tau_extra, flags, model):
+    chain, paths, consts, curves, passive, mu = model
+    n = paths[4]
     q, v, a, lm = y[:nq], y[nq:2 * nq], y[2 * nq:2 * nq + n], y[2 * nq + n:]
     dadt, dlm, force, tau, lengths, R, A = forward_rhs(
         q, v, a, lm, excitation, flags[0] != 0.0, prescribed_force, flags[1] != 0.0, flags[2], tau_extra,
-        (jparent, jdata, fjoint, fdata),
-        (point_frame, point_local, seg_start, seg_muscle, n, wrap_index, wrap_data, two),
-        (consts, scalars), (c, d, p), passive, mu)
+        chain, paths, consts, curves, passive, mu)
     ydot = np.zeros(y.size)
     ydot[:nq] = v
     ydot[2 * nq:2 * nq + n] = dadt
     ydot[2 * nq + n:] = dlm
     return ydot, force, tau, lengths, R, A
+
+
+@numba.njit(cache=True)
+def packed_rhs(y, nq, excitation, prescribed_force, tau_extra, flags, fb, ib):
+    """:func:`forward_rhs` on the state y = [q, v, a, l_M] with the arrays of :func:`pack_model`;
+    ``flags`` rows: prescribed, acting, torque mask (as floats). Returns (dy/dt with the
+    accelerations left at zero, forces, joint torques, lengths, moment arms, effective arms)."""
+    return _packed_row(y, nq, excitation, prescribed_force, tau_extra, flags, _unpack(fb, ib))
+
+
+@numba.njit(cache=True)
+def packed_rhs_rows(Y, nq, excitation, prescribed_force, tau_extra, flags, fb, ib):
+    """:func:`packed_rhs` at each row of Y (rows of ``excitation``, ``prescribed_force`` and
+    ``tau_extra`` go with them) in one call: (dy/dt rows, force rows, torque rows) and the
+    lengths, moment arms and effective arms of the first row. Each row's numbers are
+    :func:`packed_rhs`'s."""
+    model = _unpack(fb, ib)
+    m = Y.shape[0]
+    n = model[1][4]
+    DY = np.zeros((m, Y.shape[1]))
+    F = np.zeros((m, n))
+    TAU = np.zeros((m, nq))
+    ydot, force, tau, lengths, R, A = _packed_row(Y[0], nq, excitation[0], prescribed_force[0], tau_extra[0],
+                                                  flags, model)
+    DY[0], F[0], TAU[0] = ydot, force, tau
+    for r in range(1, m):
+        ydot_r, force_r, tau_r, _, _, _ = _packed_row(Y[r], nq, excitation[r], prescribed_force[r], tau_extra[r],
+                                                      flags, model)
+        DY[r], F[r], TAU[r] = ydot_r, force_r, tau_r
+    return DY, F, TAU, lengths, R, A
 
 
 def _drop_stale_cache() -> None:
@@ -277,7 +312,7 @@ def _drop_stale_cache() -> None:
     for module in (_path_module, _muscle_module, _model_module):
         with open(module.__file__, "rb") as fh:
             digest.update(fh.read())
-    dispatchers = (chain_frames, forward_rhs, packed_rhs, _f, _i, _mm, _mv)
+    dispatchers = (chain_frames, forward_rhs, packed_rhs, packed_rhs_rows, _packed_row, _unpack, _f, _i, _mm, _mv)
     cache = getattr(packed_rhs, "_cache", None)
     path = getattr(cache, "_cache_path", None)
     if path is None:
