@@ -124,6 +124,7 @@ def workflow_answer(found: dict) -> dict:
     return {"effect": found["named_effect"], "path": path, "cluster": found["cluster"],
             "value": found["effect_parameters"].get(path) if path else None,
             "interval": found["effect_parameter_intervals"].get(path) if path else None,
+            "interval_methods": found.get("effect_parameter_interval_methods", {}).get(path) if path else None,
             "reason": found["decision"]["reason"], "gap_closed": h["gap_closed_fraction"],
             "holdout_chi2_before": _chi2(h["before"]), "holdout_chi2_after": _chi2(h["after"]),
             "train_chi2_before": _chi2(found["fit"]["before"]), "train_chi2_after": _chi2(found["fit"]["after"]),
@@ -253,6 +254,10 @@ def visible_gap(r: dict) -> bool:
     return before is not None and n > 0 and before - 1.0 > 2.0 * math.sqrt(2.0 / n)
 
 
+def _inside(interval, value: float) -> bool:
+    return interval is not None and interval[0] <= value <= interval[1]
+
+
 def _spread(xs) -> dict:
     xs = [float(x) for x in xs if x is not None]
     if not xs:
@@ -266,8 +271,10 @@ def workflow_extras(results: list[dict]) -> dict:
     hit = [r for r in eff if right_location(r, "workflow")]
     rel = [abs(r["workflow"]["value"] - r["truth"]["amplitude"]) / abs(r["truth"]["amplitude"]) for r in hit
            if r["workflow"]["value"] is not None]
-    covered = [r["workflow"]["interval"] is not None and
-               r["workflow"]["interval"][0] <= r["truth"]["amplitude"] <= r["workflow"]["interval"][1] for r in hit]
+    covered = [_inside(r["workflow"]["interval"], r["truth"]["amplitude"]) for r in hit]
+    by_method = {m: rate(_inside((r["workflow"].get("interval_methods") or {}).get(m), r["truth"]["amplitude"])
+                         for r in hit if r["workflow"].get("interval_methods"))
+                 for m in ("gauss_newton", "profile")}
     strong = [r for r in eff if r["enr"] >= SNR_TARGET]
     gaps_strong = [r["workflow"]["gap_closed"] for r in strong if visible_gap(r)]
     none = [r for r in results if r["kind"] == "none"]
@@ -279,6 +286,7 @@ def workflow_extras(results: list[dict]) -> dict:
     return {
         "parameter_error_median_relative": _median(rel), "parameter_error_n": len(rel),
         "interval_coverage": rate(covered),
+        "interval_coverage_by_method": by_method,
         "gap_closed_median_at_snr3": _median(gaps_strong),
         "gap_closed_n_at_snr3": sum(g is not None for g in gaps_strong),
         "gap_closed_median_at_snr3_any_gap": _median(r["workflow"]["gap_closed"] for r in strong),
@@ -391,7 +399,8 @@ def print_table(s: dict, levels) -> None:
     if x:
         print(f"\n  workflow: amplitude error (median relative, right candidate): "
               f"{fmt(x['parameter_error_median_relative'])} (n={x['parameter_error_n']}); interval coverage "
-              f"{fmt(x['interval_coverage'])}; held-out gap closed, median: all effects "
+              f"{fmt(x['interval_coverage'])} (Gauss-Newton alone {fmt(x['interval_coverage_by_method']['gauss_newton'])}, "
+              f"profile alone {fmt(x['interval_coverage_by_method']['profile'])}); held-out gap closed, median: all effects "
               f"{fmt(x['gap_closed_median_all_effects'])}, right candidate "
               f"{fmt(x['gap_closed_median_named_correct'])}, ENR >= 3 with any gap "
               f"{fmt(x['gap_closed_median_at_snr3_any_gap'])}; "

@@ -264,3 +264,44 @@ def test_a_candidate_failing_only_the_screens_adequacy_is_judged_on_its_refit():
     assert d.gates["chi2_after"] > d.gates["adequacy_limit"]
     weak = screen.score(curve, rng.standard_normal((1, n)) + 2.0 * bent)
     assert decide([weak], np.array([1.0]), [curve], screen, null, thresholds).winner is None
+
+
+def test_the_profile_interval_of_a_linear_response_is_the_analytic_one_and_follows_a_saturating_one():
+    """For a response linear in the amplitude, chi^2 is a parabola: the interval is the estimate
+    +- 1.96 / |c| (c: the response per unit amplitude off the base Jacobian). For a response that
+    saturates, the interval reaches the end of the range, where a local interval would not."""
+    from cosim.discovery.library import candidates
+    from cosim.discovery.screen import Curve, Screen
+    rng = np.random.default_rng(4)
+    n = 40
+    cand = candidates(["pulley_laxity"], ("FDP",))[0]
+    J = rng.standard_normal((n, 2))
+    screen = Screen(J, np.arange(n) % 5)
+    c = 0.8 * rng.standard_normal(n)
+    amps = np.linspace(0.0, 6.0, 7)
+    linear = Curve(cand, amps, amps[:, None] * c[None, :])
+    r = -2.5 * c + J @ [0.3, -0.2] + rng.standard_normal(n)
+    cp = screen.perp(c[None, :])[0]
+    est = -float(screen.perp(r[None, :])[0] @ cp) / float(cp @ cp)
+    half = 1.959963984540054 / float(np.linalg.norm(cp))
+    lo, hi = screen.profile_interval(linear, r)
+    # ends interpolated linearly between profile amplitudes 0.0375 apart: within 1e-3 of a parabola's
+    assert lo == pytest.approx(est - half, abs=1e-3) and hi == pytest.approx(est + half, abs=1e-3)
+    saturating = Curve(cand, amps, np.minimum(amps, 3.0)[:, None] * c[None, :])
+    lo, hi = screen.profile_interval(saturating, -3.0 * c + rng.standard_normal(n) * 0.1)
+    assert lo < 3.0 and hi == 6.0
+
+
+def test_a_free_movement_study_split_over_workers_gives_the_records_of_one_run():
+    """A single point with two workers runs the movements one per job; its records equal those of
+    the whole study run in one process, and they are cached under the study's own key."""
+    from cosim.discovery.evaluate import Evaluator, StudyRef
+    refs = {"movements": StudyRef("movements", os.path.join(CONFIGS, "movements.yaml"), {}, "mbd_forward")}
+    point = {"mbd.passive.joints.pip.stiffness_Nm_per_rad": 0.031}
+    with Evaluator(refs, None, workers=1) as one:
+        whole = one.evaluate([point])[0]
+    with Evaluator(refs, None, workers=2) as two:
+        split = two.evaluate([point])[0]
+        assert two.evaluations == 1 and list(two._memory) == [two.key_of("movements", two.config_of("movements", point))]
+    assert not split.failed and list(split.records["movements"]) == list(whole.records["movements"])
+    assert json.dumps(split.records, sort_keys=True) == json.dumps(whole.records, sort_keys=True)

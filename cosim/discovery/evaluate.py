@@ -30,7 +30,7 @@ import logging
 import os
 import zipfile
 from contextlib import ExitStack
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
@@ -50,6 +50,12 @@ log = logging.getLogger(__name__)
 #: Top-level config sections each study type reads (others cannot change its results).
 _READS = {"mbd_isometric": ("anatomy", "mbd", "study"), "mbd_forward": ("anatomy", "mbd", "study"),
           "fe_strain": ("anatomy", "fem", "study")}
+
+
+#: Study types whose cases are independent solves of similar cost (the free movements): a batch
+#: with fewer of their runs than twice the workers runs them one case per job, so that a single
+#: point (each step of a fit) keeps every worker busy; the record is the same either way.
+_SPLIT_CASES = ("mbd_forward",)
 
 
 def sections_read_by(study_type: str) -> tuple[str, ...] | None:
@@ -226,9 +232,37 @@ class Evaluator:
             self._carriers[name] = carrier
 
     def _run(self, cases: list[Case]) -> Iterable[tuple[str, dict]]:
+        """(key, record) of each case; small batches of splittable studies run one case per job."""
         if not cases:
             return
         self.evaluations += len(cases)
+        splittable = [c for c in cases if self.studies[c.base].study_type in _SPLIT_CASES]
+        if self.workers <= 1 or len(splittable) >= 2 * self.workers:
+            yield from self._run_jobs(cases)
+            return
+        parts: dict[str, list[Case]] = {c.id: self._parts(c) for c in splittable}
+        owner = {part.id: c.id for c in splittable for part in parts[c.id]}
+        done: dict[str, dict] = {}
+        jobs = [c for c in cases if c.id not in parts] + [part for c in splittable for part in parts[c.id]]
+        for key, record in self._run_jobs(jobs):
+            if key not in owner:
+                yield key, record
+                continue
+            done[key] = record
+            whole = owner[key]
+            if all(part.id in done for part in parts[whole]):
+                yield whole, _merged([done.pop(part.id) for part in parts[whole]])
+
+    def _parts(self, case: Case) -> list[Case]:
+        """``case`` as one case per job (the study's case list cut to one entry each)."""
+        raw = apply_overrides(self._raw[case.base], case.overrides.items())
+        entries = raw.get("study", {}).get("cases") or []
+        if len(entries) < 2:
+            return [case]
+        return [replace(case, id=f"{case.id}#{i}", overrides={**case.overrides, "study.cases": [entry]})
+                for i, entry in enumerate(entries)]
+
+    def _run_jobs(self, cases: list[Case]) -> Iterable[tuple[str, dict]]:
         warm = {c.id: self._carriers.get(c.base) for c in cases}
         if self.workers <= 1 or len(cases) == 1:
             from ..sweep.worker import run_case
@@ -294,3 +328,14 @@ class Evaluator:
         if path:
             write_json(path, keep)
 
+
+def _merged(parts: list[dict]) -> dict:
+    """One study record from the records of its cases run apart (in the study's case order)."""
+    order = ("ok", "unconverged", "failed")
+    status = max((p["status"] for p in parts), key=order.index)
+    results: dict[str, Any] = {}
+    for p in parts:
+        results.update(p.get("results") or {})
+    return {"status": status, "reason": "; ".join(p["reason"] for p in parts if p.get("reason")),
+            "failed_cases": [c for p in parts for c in p.get("failed_cases") or ()], "results": results,
+            "config_hash": parts[0].get("base_hash"), "wall_time_s": sum(p.get("wall_time_s") or 0.0 for p in parts)}

@@ -86,6 +86,8 @@ def summary(d: Discovery) -> dict[str, Any]:
         "location": [named.path] if named else [],
         "effect_parameters": effect_values,
         "effect_parameter_intervals": intervals,
+        "effect_parameter_interval_methods": {named.path: {k: list(v) for k, v in d.interval_parts.items()}}
+        if named is not None and d.interval_parts else {},
         "cluster": sorted({m["name"] for m in members}),
         "cluster_members": members,
         "decision": {"reason": d.decision.reason, "gates": d.decision.gates},

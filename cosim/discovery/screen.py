@@ -32,11 +32,13 @@ import numpy as np
 
 from .library import Candidate
 
-__all__ = ["Curve", "Screen", "CandidateScores", "AMPLITUDE_FRACTIONS"]
+__all__ = ["Curve", "Screen", "CandidateScores", "AMPLITUDE_FRACTIONS", "CHI2_95"]
 
 #: Fractions of each bound at which a candidate's response is evaluated.
 AMPLITUDE_FRACTIONS = (0.1, 0.3, 0.6, 1.0)
 _GRID = 161   # amplitudes of the profile over [lower, upper]
+#: chi^2 rise of a 95 % profile-likelihood interval of one parameter
+CHI2_95 = 3.841458820694124
 
 
 @dataclass(frozen=True)
@@ -123,6 +125,24 @@ class Screen:
         with np.errstate(invalid="ignore", divide="ignore"):
             cv = np.where(cv0 > 0, (cv0 - cvk) / cv0, 0.0)
         return CandidateScores(phi[best], delta, log_bf, cv, chi2_0 - delta)
+
+    def profile_interval(self, curve: Curve, r: np.ndarray, level: float = CHI2_95) -> tuple[float, float]:
+        """The amplitudes whose chi^2 on residual r (n,), base re-tuned (linearly), lies within
+        ``level`` of the best: the profile-likelihood interval along the evaluated response (its
+        hull; ends interpolated between profile amplitudes, clipped to the candidate's range).
+        It follows a non-smooth or saturating response, which a local Gauss-Newton interval
+        does not."""
+        phi = curve.grid()
+        rp = self.perp(np.asarray(r, float)[None, :])
+        chi2 = np.sum((rp + self.perp(curve.at(phi))) ** 2, axis=1)
+        limit = chi2.min() + level
+        inside = np.flatnonzero(chi2 <= limit)
+        lo, hi = inside[0], inside[-1]
+
+        def crossing(i: int, j: int) -> float:   # phi where chi2 reaches the limit between i (in) and j (out)
+            return float(phi[i] + (phi[j] - phi[i]) * (limit - chi2[i]) / (chi2[j] - chi2[i]))
+        return (crossing(lo, lo - 1) if lo > 0 else float(phi[0]),
+                crossing(hi, hi + 1) if hi < len(phi) - 1 else float(phi[-1]))
 
     def cross_validate(self, curve: Curve, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Leave-one-fold-out prediction error (N,) of the base model and of base + candidate."""

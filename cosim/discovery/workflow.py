@@ -73,6 +73,8 @@ class Discovery:
     notes: list[str] = field(default_factory=list)
     studies: dict[str, StudyRef] = field(default_factory=dict)
     failed_evaluations: list[dict] = field(default_factory=list)
+    #: the named amplitude's interval by method (its reported interval is their hull)
+    interval_parts: dict[str, tuple[float, float]] = field(default_factory=dict)
 
 
 def _study_refs(spec: DiscoverySpec) -> tuple[dict[str, StudyRef], dict[str, Any]]:
@@ -209,6 +211,7 @@ def run_discovery(source: str | dict, out_dir: str, *, workers: int = 1, executo
         named = listed[decision.winner] if decision.winner is not None else None
         corrected = base
         compensation: list[dict] = []
+        interval_parts: dict[str, tuple[float, float]] = {}
         if named is not None:
             amp = _amplitude_parameter(named, data_scores[decision.winner].amplitude[0])
             # base parameters no row sees stay where the base fit left them (a refit would move them freely)
@@ -240,6 +243,7 @@ def run_discovery(source: str | dict, out_dir: str, *, workers: int = 1, executo
                 if decision.recheck_adequacy:
                     decision = replace(decision, reason="passed every gate (adequacy on the refit)")
                 compensation = _compensation(base_params, base, corrected)
+                corrected, interval_parts = _amplitude_interval(corrected, named, screen, curves[named.name], r0)
         if progress:
             progress("decision", evaluator.evaluations)
 
@@ -251,7 +255,7 @@ def run_discovery(source: str | dict, out_dir: str, *, workers: int = 1, executo
         return Discovery(spec, spec_dir, rows, train, holdout, data.sha256, base, base_params, cands, curves,
                          scores, where.as_dict(), thresholds.as_dict(), decision, named, corrected, compensation,
                          before, after, evaluator.evaluations, evaluator.cache_hits,
-                         time.perf_counter() - start, notes, refs, failed)
+                         time.perf_counter() - start, notes, refs, failed, interval_parts)
 
 
 def _check_quantities(path: str, rows, evaluation: Evaluation) -> None:
@@ -301,6 +305,18 @@ def _with_held(refit: FitResult, base: FitResult, params, blind: np.ndarray) -> 
     amp_path = next(k for k in refit.values if k not in values)
     values[amp_path], intervals[amp_path] = refit.values[amp_path], refit.intervals[amp_path]
     return replace(refit, x=x, values=values, intervals=intervals)
+
+
+def _amplitude_interval(corrected: FitResult, named: Candidate, screen: Screen, curve: Curve,
+                        r0: np.ndarray) -> tuple[FitResult, dict[str, tuple[float, float]]]:
+    """The named amplitude's 95 % interval: the hull of the refit's Gauss-Newton interval (local,
+    at the refit) and the profile-likelihood interval along the evaluated response (global, base
+    re-tuned linearly), so a non-smooth or saturating response does not leave it too narrow."""
+    local = tuple(corrected.intervals[named.path])
+    profile = screen.profile_interval(curve, r0)
+    hull = (min(local[0], profile[0]), max(local[1], profile[1]))
+    return (replace(corrected, intervals={**corrected.intervals, named.path: hull}),
+            {"gauss_newton": local, "profile": profile})
 
 
 def _compensation(params, before: FitResult, after: FitResult) -> list[dict]:
