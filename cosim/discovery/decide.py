@@ -55,7 +55,8 @@ class NullScores:
 def simulate_null(screen: Screen, curves: list[Curve], runs: int, rng: np.random.Generator) -> NullScores:
     """Noise draws projected off the base Jacobian, scored by every candidate."""
     R = screen.perp(rng.standard_normal((runs, screen.n)))
-    scores = tuple(screen.score(c, R) for c in curves)
+    prepared = screen.prepare(R)
+    scores = tuple(screen.score(c, prepared) for c in curves)
     log_bf = np.column_stack([s.log_bf for s in scores]) if scores else np.zeros((runs, 0))
     return NullScores(R, scores, inclusion_probabilities(log_bf))
 

@@ -126,6 +126,7 @@ class Evaluator:
         self.evaluations = 0      # study runs actually computed
         self.cache_hits = 0
         self._memory: dict[str, dict] = {}
+        self._keys: dict[tuple[str, str], str | ConfigError] = {}
         self._raw = {name: load_raw(ref.config) for name, ref in self.studies.items()}
         #: per FE study the config hash of its anchor and, once solved, the carrier of its solutions
         self._anchors: dict[str, str] = {}
@@ -163,6 +164,17 @@ class Evaluator:
             return key
         return f"{key}-anchor" if anchor == key else f"{key}-from-{anchor[:16]}"
 
+    def _key_at(self, study: str, point: Mapping[str, Any]) -> str | ConfigError:
+        """The cache key of ``study`` at ``point`` (or why the point is invalid), validated once per
+        distinct point: a fit asks again for points it has evaluated."""
+        memo = (study, json.dumps(self.studies[study].relevant(point), sort_keys=True, default=repr))
+        if memo not in self._keys:
+            try:
+                self._keys[memo] = self.key_of(study, self.config_of(study, point))
+            except ConfigError as exc:
+                self._keys[memo] = exc
+        return self._keys[memo]
+
     def evaluate(self, points: Iterable[Mapping[str, Any]]) -> list[Evaluation]:
         """Every study at every point (cached runs reused, the others run, in parallel if asked)."""
         points = [dict(p) for p in points]
@@ -171,13 +183,11 @@ class Evaluator:
         failures: list[dict[str, str]] = []
         for point in points:
             k, f = {}, {}
-            for name, ref in self.studies.items():
-                try:
-                    cfg = self.config_of(name, point)
-                except ConfigError as exc:
-                    k[name], f[name] = None, f"invalid point: {exc}"
+            for name in self.studies:
+                key = self._key_at(name, point)
+                if isinstance(key, ConfigError):
+                    k[name], f[name] = None, f"invalid point: {key}"
                     continue
-                key = self.key_of(name, cfg)
                 k[name] = key
                 if key not in jobs and self._cached(key) is None:
                     jobs[key] = self._case(name, key, point)

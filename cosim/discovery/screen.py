@@ -32,7 +32,7 @@ import numpy as np
 
 from .library import Candidate
 
-__all__ = ["Curve", "Screen", "CandidateScores", "AMPLITUDE_FRACTIONS", "CHI2_95"]
+__all__ = ["Curve", "Screen", "Residuals", "CandidateScores", "AMPLITUDE_FRACTIONS", "CHI2_95"]
 
 #: Fractions of each bound at which a candidate's response is evaluated.
 AMPLITUDE_FRACTIONS = (0.1, 0.3, 0.6, 1.0)
@@ -85,6 +85,19 @@ class CandidateScores:
     chi2: np.ndarray
 
 
+@dataclass(frozen=True)
+class Residuals:
+    """Residual vectors with their parts that do not depend on the candidate (:meth:`Screen.prepare`):
+    off the base Jacobian, their chi^2, and per fold the base's prediction error and the fold-out
+    residuals."""
+
+    R: np.ndarray                                   # (N, n)
+    Rp: np.ndarray                                  # (N, n)
+    chi2_0: np.ndarray                              # (N,)
+    folds: tuple[tuple[np.ndarray, np.ndarray], ...]
+    cv0: np.ndarray                                 # (N,) the base's cross-validated error
+
+
 class Screen:
     """Projection off the base Jacobian and the case-family folds, shared by all candidates.
 
@@ -108,16 +121,28 @@ class Screen:
         Rp = self.perp(R)
         return np.einsum("ij,ij->i", Rp, Rp)
 
-    def score(self, curve: Curve, R: np.ndarray) -> CandidateScores:
-        """Scores of ``curve``'s candidate on residual vectors R (N, n)."""
-        R = np.atleast_2d(R)
+    def prepare(self, R: np.ndarray) -> "Residuals":
+        """Residual vectors R (N, n) with what every candidate's score needs of them alone."""
+        R = np.atleast_2d(np.asarray(R, float))
+        Rp = self.perp(R)
+        folds = []
+        for F, T, M, QT in self._cv:
+            e = R[:, F] - R[:, T] @ M.T                     # base prediction of the fold, (N, |F|)
+            RT = R[:, T] - (R[:, T] @ QT) @ QT.T            # fold-out training residuals off J_T
+            folds.append((e, RT))
+        cv0 = sum(np.einsum("ij,ij->i", e, e) for e, _ in folds) if folds else np.zeros(len(R))
+        return Residuals(R, Rp, np.einsum("ij,ij->i", Rp, Rp), tuple(folds), cv0)
+
+    def score(self, curve: Curve, R: "np.ndarray | Residuals") -> CandidateScores:
+        """Scores of ``curve``'s candidate on residual vectors R (N, n), or on them prepared once
+        for many candidates (:meth:`prepare`)."""
+        R = R if isinstance(R, Residuals) else self.prepare(R)
         phi = curve.grid()
         C = self.perp(curve.at(phi))                       # (G, n)
-        Rp = self.perp(R)
-        chi2_0 = np.einsum("ij,ij->i", Rp, Rp)
+        Rp, chi2_0 = R.Rp, R.chi2_0
         gain = -2.0 * Rp @ C.T - np.einsum("ij,ij->i", C, C)[None, :]   # chi2_0 - chi2(phi), (N, G)
         best = np.argmax(gain, axis=1)
-        delta = gain[np.arange(len(R)), best]
+        delta = gain[np.arange(len(chi2_0)), best]
         width = curve.amplitudes[-1] - curve.amplitudes[0]
         weights = np.gradient(phi) / width                  # trapezoid-like quadrature of the uniform prior
         log_bf = _logsumexp(0.5 * gain + np.log(weights)[None, :])
@@ -144,23 +169,20 @@ class Screen:
         return (crossing(lo, lo - 1) if lo > 0 else float(phi[0]),
                 crossing(hi, hi + 1) if hi < len(phi) - 1 else float(phi[-1]))
 
-    def cross_validate(self, curve: Curve, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def cross_validate(self, curve: Curve, R: "np.ndarray | Residuals") -> tuple[np.ndarray, np.ndarray]:
         """Leave-one-fold-out prediction error (N,) of the base model and of base + candidate."""
+        R = R if isinstance(R, Residuals) else self.prepare(R)
         phi = curve.grid()
         C = curve.at(phi)                                   # (G, n)
-        cv0 = np.zeros(len(R))
-        cvk = np.zeros(len(R))
-        for F, T, M, QT in self._cv:
-            e = R[:, F] - R[:, T] @ M.T                     # base prediction of the fold, (N, |F|)
+        cvk = np.zeros(len(R.R))
+        for (F, T, M, QT), (e, RT) in zip(self._cv, R.folds):
             D = C[:, F] - C[:, T] @ M.T                     # what the candidate adds to it, (G, |F|)
-            RT = R[:, T] - (R[:, T] @ QT) @ QT.T            # fold-out training residuals off J_T
             CT = C[:, T] - (C[:, T] @ QT) @ QT.T
             gain = -2.0 * RT @ CT.T - np.einsum("ij,ij->i", CT, CT)[None, :]
             best = np.argmax(gain, axis=1)
             pred = e + D[best]
-            cv0 += np.einsum("ij,ij->i", e, e)
             cvk += np.einsum("ij,ij->i", pred, pred)
-        return cv0, cvk
+        return R.cv0, cvk
 
     def _fold(self, label) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         F = np.flatnonzero(self.folds == label)

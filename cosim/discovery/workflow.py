@@ -201,7 +201,8 @@ def run_discovery(source: str | dict, out_dir: str, *, workers: int = 1, executo
         thresholds = calibrate(null, spec.false_discovery_rate, spec.seed)
 
         # 4. scores on the data and the decision
-        data_scores = [screen.score(cv, r0[None, :]) for cv in curve_list]
+        prepared = screen.prepare(r0[None, :])
+        data_scores = [screen.score(cv, prepared) for cv in curve_list]
         log_bf = np.array([s.log_bf[0] for s in data_scores])
         inclusion = inclusion_probabilities(log_bf[None, :])[0] if listed else np.zeros(0)
         decision = decide(data_scores, inclusion, curve_list, screen, null, thresholds)
