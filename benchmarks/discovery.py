@@ -129,6 +129,7 @@ def workflow_answer(found: dict) -> dict:
             "holdout_chi2_before": _chi2(h["before"]), "holdout_chi2_after": _chi2(h["after"]),
             "train_chi2_before": _chi2(found["fit"]["before"]), "train_chi2_after": _chi2(found["fit"]["after"]),
             "log_bf_threshold": found["thresholds"]["log_bf"], "null_pass_rate": found["thresholds"]["null_pass_rate"],
+            "null_p_value": found["decision"]["gates"].get("null_p_value"),
             "failed_evaluations": len(found["failed_evaluations"]), "notes": found["notes"],
             "base_parameters": found["base_parameters"], "compensation": [c["path"] for c in found["compensation"]],
             "identifiable": sum(bool(c["identifiable"]) for c in found["candidates"])}
@@ -254,6 +255,18 @@ def visible_gap(r: dict) -> bool:
     return before is not None and n > 0 and before - 1.0 > 2.0 * math.sqrt(2.0 / n)
 
 
+def null_p_check(ps) -> dict:
+    """On no-effect data the best candidate's p-value against its dataset's simulated null is
+    uniform if the null is right: its share at or below 0.04 (the calibrated pass rate) and a
+    Kolmogorov-Smirnov test of uniformity."""
+    from scipy.stats import kstest
+    ps = [float(p) for p in ps if p is not None]
+    if not ps:
+        return {"n": 0}
+    return {"n": len(ps), "at_most_0.04": rate(p <= 0.04 for p in ps), "median": float(np.median(ps)),
+            "ks_uniform_p": float(kstest(ps, "uniform").pvalue)}
+
+
 def _inside(interval, value: float) -> bool:
     return interval is not None and interval[0] <= value <= interval[1]
 
@@ -284,6 +297,7 @@ def workflow_extras(results: list[dict]) -> dict:
         if b is not None and a is not None and b > 0:
             worse.append(a / b - 1.0)
     return {
+        "null_p_values": null_p_check([r["workflow"].get("null_p_value") for r in none]),
         "parameter_error_median_relative": _median(rel), "parameter_error_n": len(rel),
         "interval_coverage": rate(covered),
         "interval_coverage_by_method": by_method,
@@ -397,6 +411,11 @@ def print_table(s: dict, levels) -> None:
     line("out-of-library -> none", lambda m: m["out_of_library_none"])
     x = s["workflow"]
     if x:
+        pc = x["null_p_values"]
+        if pc["n"]:
+            print(f"\n  no-effect data, the best candidate's p-value against its own null: at most 0.04 in "
+                  f"{fmt(pc['at_most_0.04'])} (4 % if calibrated), median {pc['median']:.2f}, "
+                  f"uniformity (KS) p = {pc['ks_uniform_p']:.2f}")
         print(f"\n  workflow: amplitude error (median relative, right candidate): "
               f"{fmt(x['parameter_error_median_relative'])} (n={x['parameter_error_n']}); interval coverage "
               f"{fmt(x['interval_coverage'])} (Gauss-Newton alone {fmt(x['interval_coverage_by_method']['gauss_newton'])}, "

@@ -118,11 +118,15 @@ def test_the_corrected_model_runs_as_the_model_of_any_study(tmp_path):
 
 def test_no_effect_data_names_none_in_nearly_every_seed(tmp_path):
     """The false-discovery check on a small seed block: the gates are calibrated to at most 5 %."""
-    named = []
+    named, null_p = [], []
     for seed in range(12):
         spec = _setup(tmp_path / f"s{seed}", {}, seed=100 + seed, base_factor=0.8 + 0.04 * seed)
-        named.append(cosim.discover(spec, str(tmp_path / f"s{seed}" / "out"), plots=False)["named_effect"])
+        found = cosim.discover(spec, str(tmp_path / f"s{seed}" / "out"), plots=False)
+        named.append(found["named_effect"])
+        null_p.append(found["decision"]["gates"]["null_p_value"])
     assert sum(n is not None for n in named) <= 1, named
+    # the best candidate's p-value against its own null: spread over [0, 1] on no-effect data
+    assert all(0.0 <= p <= 1.0 for p in null_p) and 0.15 < np.median(null_p) < 0.85, null_p
 
 
 def test_a_held_out_row_never_influences_the_decision(tmp_path):

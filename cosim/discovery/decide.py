@@ -130,7 +130,11 @@ def decide(data: list[CandidateScores], inclusion: np.ndarray, curves: list[Curv
     gates = {"log_bf": bool(s.log_bf[0] >= thresholds.log_bf),
              "cv_improvement": bool(s.cv_improvement[0] > thresholds.cv_improvement),
              "adequacy": bool(s.chi2[0] <= adequacy_limit)}
-    info = {"candidate": k, "passed": gates, "chi2_after": float(s.chi2[0]), "adequacy_limit": adequacy_limit}
+    # how often the best candidate of a simulated no-effect dataset scores at least as high: uniform
+    # over no-effect data when the null is right (a check of the calibration across datasets)
+    null_p = float(np.mean(_winners(null)[0] >= s.log_bf[0]))
+    info = {"candidate": k, "passed": gates, "chi2_after": float(s.chi2[0]), "adequacy_limit": adequacy_limit,
+            "null_p_value": null_p}
     failed = [g for g, ok in gates.items() if not ok]
     if failed and failed != ["adequacy"]:
         return Decision(None, f"best candidate failed the gate(s) {', '.join(failed)}", info)
