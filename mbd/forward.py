@@ -205,6 +205,8 @@ class _System:
 
     def forces(self, t: np.ndarray, Y: np.ndarray) -> np.ndarray:
         """Tendon forces at the states Y (rows) at times t; they do not depend on joint torques."""
+        if len(t) == 0:
+            return np.empty((0, self.model.muscles.n))
         if not self.compiled:
             return np.array([self.evaluate(ti, y)[1] for ti, y in zip(t, Y)])
         drives = self.drives

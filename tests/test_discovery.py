@@ -300,12 +300,17 @@ def test_a_free_movement_study_split_over_workers_gives_the_records_of_one_run()
     """A single point with two workers runs the movements one per job; its records equal those of
     the whole study run in one process, and they are cached under the study's own key."""
     from cosim.discovery.evaluate import Evaluator, StudyRef
-    refs = {"movements": StudyRef("movements", os.path.join(CONFIGS, "movements.yaml"), {}, "mbd_forward")}
+    path = os.path.join(CONFIGS, "movements.yaml")
+    # a sample time later than the shortest movement is valid for the study, not for that movement alone
+    refs = {"movements": StudyRef("movements", path, {}, "mbd_forward"),
+            "sampled": StudyRef("sampled", path, {"study.sample_times_s": [0.1, 0.55]}, "mbd_forward")}
     point = {"mbd.passive.joints.pip.stiffness_Nm_per_rad": 0.031}
     with Evaluator(refs, None, workers=1) as one:
         whole = one.evaluate([point])[0]
     with Evaluator(refs, None, workers=2) as two:
         split = two.evaluate([point])[0]
-        assert two.evaluations == 1 and list(two._memory) == [two.key_of("movements", two.config_of("movements", point))]
-    assert not split.failed and list(split.records["movements"]) == list(whole.records["movements"])
+        assert two.evaluations == 2 and sorted(two._memory) == sorted(
+            two.key_of(s, two.config_of(s, point)) for s in refs)
+    assert not split.failed and not whole.failed
+    assert list(split.records["movements"]) == list(whole.records["movements"])
     assert json.dumps(split.records, sort_keys=True) == json.dumps(whole.records, sort_keys=True)

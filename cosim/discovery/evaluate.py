@@ -167,7 +167,9 @@ class Evaluator:
     def _key_at(self, study: str, point: Mapping[str, Any]) -> str | ConfigError:
         """The cache key of ``study`` at ``point`` (or why the point is invalid), validated once per
         distinct point: a fit asks again for points it has evaluated."""
-        memo = (study, json.dumps(self.studies[study].relevant(point), sort_keys=True, default=repr))
+        # in the point's order (overrides apply in order); arrays by value
+        memo = (study, json.dumps(list(self.studies[study].relevant(point).items()),
+                                  default=lambda x: x.tolist() if hasattr(x, "tolist") else repr(x)))
         if memo not in self._keys:
             try:
                 self._keys[memo] = self.key_of(study, self.config_of(study, point))
@@ -269,8 +271,18 @@ class Evaluator:
         entries = raw.get("study", {}).get("cases") or []
         if len(entries) < 2:
             return [case]
-        return [replace(case, id=f"{case.id}#{i}", overrides={**case.overrides, "study.cases": [entry]})
-                for i, entry in enumerate(entries)]
+        # the entries carry the overrides of their own keys; the others are kept, the list set last
+        kept = {k: v for k, v in case.overrides.items() if not k.startswith("study.cases")}
+        parts = [replace(case, id=f"{case.id}#{i}", overrides={**kept, "study.cases": [entry]})
+                 for i, entry in enumerate(entries)]
+        ref = self.studies[case.base]
+        for part in parts:   # a case that is valid only beside the others (e.g. a sample time) runs whole
+            try:
+                validate(apply_overrides(self._raw[case.base], part.overrides.items()),
+                         source=os.path.basename(ref.config), base_dir=os.path.dirname(ref.config))
+            except ConfigError:
+                return [case]
+        return parts
 
     def _run_jobs(self, cases: list[Case]) -> Iterable[tuple[str, dict]]:
         warm = {c.id: self._carriers.get(c.base) for c in cases}
@@ -341,11 +353,14 @@ class Evaluator:
 
 def _merged(parts: list[dict]) -> dict:
     """One study record from the records of its cases run apart (in the study's case order)."""
-    order = ("ok", "unconverged", "failed")
-    status = max((p["status"] for p in parts), key=order.index)
+    common = {"config_hash": parts[0].get("base_hash"), "wall_time_s": sum(p.get("wall_time_s") or 0.0 for p in parts)}
+    failed = [p for p in parts if p["status"] not in ("ok", "unconverged")]
+    if failed:   # as the whole run: the study failed, with the first failing case's reason
+        return {"status": "failed", "reason": failed[0].get("reason", ""), "failed_cases": [], "results": {},
+                **common}
     results: dict[str, Any] = {}
     for p in parts:
         results.update(p.get("results") or {})
+    status = "unconverged" if any(p["status"] == "unconverged" for p in parts) else "ok"
     return {"status": status, "reason": "; ".join(p["reason"] for p in parts if p.get("reason")),
-            "failed_cases": [c for p in parts for c in p.get("failed_cases") or ()], "results": results,
-            "config_hash": parts[0].get("base_hash"), "wall_time_s": sum(p.get("wall_time_s") or 0.0 for p in parts)}
+            "failed_cases": [c for p in parts for c in p.get("failed_cases") or ()], "results": results, **common}

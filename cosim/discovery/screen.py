@@ -154,7 +154,7 @@ class Screen:
     def profile_interval(self, curve: Curve, r: np.ndarray, level: float = CHI2_95) -> tuple[float, float]:
         """The amplitudes whose chi^2 on residual r (n,), base re-tuned (linearly), lies within
         ``level`` of the best: the profile-likelihood interval along the evaluated response (its
-        hull; ends interpolated between profile amplitudes, clipped to the candidate's range).
+        hull; ends interpolated between profile amplitudes, clipped to the evaluated ones).
         It follows a non-smooth or saturating response, which a local Gauss-Newton interval
         does not."""
         phi = curve.grid()
