@@ -188,17 +188,9 @@ class _System:
         if not self.compiled:
             out = [self.rhs_of(t, y) for y in Y]
             return np.array([o[0] for o in out]), out[0][1]
-        m = len(Y)
-        self.counter["rhs"] += m
+        self.counter["rhs"] += len(Y)
         model, nq = self.model, self.model.nq
-        if model.friction is None and model.orl is None and self.external_torque is None:
-            extra = np.zeros((m, nq))
-        else:
-            extra = np.array([_extra_torques(model, self.external_torque, t, y[:nq], y[nq:2 * nq]) for y in Y])
-        excitation, force = np.empty((m, model.muscles.n)), np.empty((m, model.muscles.n))
-        excitation[:] = self.drives.excitation(t)
-        force[:] = self.drives.force(t) if self.drives.prescribed.any() else self.no_force
-        DY, _, tau, *path = packed_rhs_rows(Y, nq, excitation, force, extra, self.flags, *self.blobs)
+        DY, _, tau, *path = self._rows(t, Y, torques=True)
         for r in range(len(Y)):
             DY[r, nq:2 * nq] = pin.aba(model.pin_model, self.data.pin_data, Y[r, :nq], Y[r, nq:2 * nq], tau[r])
         return DY, path
@@ -209,17 +201,36 @@ class _System:
             return np.empty((0, self.model.muscles.n))
         if not self.compiled:
             return np.array([self.evaluate(ti, y)[1] for ti, y in zip(t, Y)])
-        drives = self.drives
-        force = (np.array([drives.force(ti) for ti in t]) if drives.prescribed.any()
-                 else np.zeros((len(t), self.model.muscles.n)))
-        excitation = np.array([drives.excitation(ti) for ti in t]).reshape(len(t), -1)
-        return packed_rhs_rows(np.ascontiguousarray(Y), self.model.nq, excitation, force,
-                               np.zeros((len(t), self.model.nq)), self.flags, *self.blobs)[1]
+        return self._rows(t, np.ascontiguousarray(Y), torques=False)[1]
+
+    def _rows(self, t: float | np.ndarray, Y: np.ndarray, torques: bool):
+        """:func:`packed_rhs_rows` at the states Y (rows) at time t (one for all rows, or one per
+        row); the extra joint torques are left at zero unless ``torques`` (forces do not need them)."""
+        model, drives, nq, m = self.model, self.drives, self.model.nq, len(Y)
+        ts = np.full(m, t) if np.ndim(t) == 0 else t
+        excitation = _per_row(drives.excitation, t, m, model.muscles.n)
+        force = (_per_row(drives.force, t, m, model.muscles.n) if drives.prescribed.any()
+                 else np.zeros((m, model.muscles.n)))
+        if torques and (model.friction is not None or model.orl is not None or self.external_torque is not None):
+            extra = np.array([_extra_torques(model, self.external_torque, ti, y[:nq], y[nq:2 * nq])
+                              for ti, y in zip(ts, Y)])
+        else:
+            extra = np.zeros((m, nq))
+        return packed_rhs_rows(Y, nq, excitation, force, extra, self.flags, *self.blobs)
 
     def jacobian(self, t: float, y: np.ndarray) -> np.ndarray:
         self.counter["jac"] += 1
         return _structured_jacobian(self.model, self.data, self.model.muscles, self.drives, self.rhs_rows, t, y,
                                     self.torque_mask)
+
+
+def _per_row(fn: Callable[[float], np.ndarray], t: float | np.ndarray, m: int, n: int) -> np.ndarray:
+    """(m, n) rows of ``fn`` at t: one evaluation repeated for a single time, else one per row."""
+    if np.ndim(t) == 0:
+        out = np.empty((m, n))
+        out[:] = fn(t)
+        return out
+    return np.array([fn(ti) for ti in t]).reshape(m, n)
 
 
 def _extra_torques(model: FingerModel, external_torque, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -153,7 +153,11 @@ class Evaluator:
     def config_of(self, study: str, point: Mapping[str, Any]):
         """The validated config of ``study`` at ``point`` (ConfigError for an invalid point)."""
         ref = self.studies[study]
-        raw = apply_overrides(self._raw[study], {**ref.overrides, **ref.relevant(point)}.items())
+        return self._validated(study, {**ref.overrides, **ref.relevant(point)})
+
+    def _validated(self, study: str, overrides: Mapping[str, Any]):
+        ref = self.studies[study]
+        raw = apply_overrides(self._raw[study], overrides.items())
         return validate(raw, source=os.path.basename(ref.config), base_dir=os.path.dirname(ref.config))
 
     def key_of(self, study: str, cfg) -> str:
@@ -275,11 +279,9 @@ class Evaluator:
         kept = {k: v for k, v in case.overrides.items() if not k.startswith("study.cases")}
         parts = [replace(case, id=f"{case.id}#{i}", overrides={**kept, "study.cases": [entry]})
                  for i, entry in enumerate(entries)]
-        ref = self.studies[case.base]
         for part in parts:   # a case that is valid only beside the others (e.g. a sample time) runs whole
             try:
-                validate(apply_overrides(self._raw[case.base], part.overrides.items()),
-                         source=os.path.basename(ref.config), base_dir=os.path.dirname(ref.config))
+                self._validated(case.base, part.overrides)
             except ConfigError:
                 return [case]
         return parts

@@ -116,11 +116,6 @@ class Screen:
         """Rows of X (.., n) with their component in the span of J removed."""
         return X - (X @ self.Q) @ self.Q.T
 
-    def chi2_base(self, R: np.ndarray) -> np.ndarray:
-        """chi^2 of residuals R (N, n) after re-tuning the base parameters."""
-        Rp = self.perp(R)
-        return np.einsum("ij,ij->i", Rp, Rp)
-
     def prepare(self, R: np.ndarray) -> "Residuals":
         """Residual vectors R (N, n) with what every candidate's score needs of them alone."""
         R = np.atleast_2d(np.asarray(R, float))
