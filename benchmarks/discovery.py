@@ -129,7 +129,7 @@ def workflow_answer(found: dict) -> dict:
             "holdout_chi2_before": _chi2(h["before"]), "holdout_chi2_after": _chi2(h["after"]),
             "train_chi2_before": _chi2(found["fit"]["before"]), "train_chi2_after": _chi2(found["fit"]["after"]),
             "log_bf_threshold": found["thresholds"]["log_bf"], "null_pass_rate": found["thresholds"]["null_pass_rate"],
-            "null_p_value": found["decision"]["gates"].get("null_p_value"),
+            "null_p_value": found["decision"]["gates"].get("null_p_value"), "verdict": found.get("verdict"),
             "failed_evaluations": len(found["failed_evaluations"]), "notes": found["notes"],
             "base_parameters": found["base_parameters"], "compensation": [c["path"] for c in found["compensation"]],
             "identifiable": sum(bool(c["identifiable"]) for c in found["candidates"])}
@@ -296,7 +296,10 @@ def workflow_extras(results: list[dict]) -> dict:
         b, a = r["workflow"]["holdout_chi2_before"], r["workflow"]["holdout_chi2_after"]
         if b is not None and a is not None and b > 0:
             worse.append(a / b - 1.0)
+    ool = [r for r in results if r["kind"] == "out_of_library"]
     return {
+        "verdicts": {kind: dict(Counter(r["workflow"].get("verdict") for r in group))
+                     for kind, group in (("effect", eff), ("none", none), ("out_of_library", ool))},
         "null_p_values": null_p_check([r["workflow"].get("null_p_value") for r in none]),
         "parameter_error_median_relative": _median(rel), "parameter_error_n": len(rel),
         "interval_coverage": rate(covered),
@@ -424,6 +427,8 @@ def print_table(s: dict, levels) -> None:
               f"{fmt(x['gap_closed_median_named_correct'])}, ENR >= 3 with any gap "
               f"{fmt(x['gap_closed_median_at_snr3_any_gap'])}; "
               f"truth in named effect or its cluster (ENR >= 3): {fmt(x['cluster_contains_truth_at_snr3'])}")
+        print("  verdicts: " + "; ".join(f"{kind} " + ", ".join(f"{v} {n}" for v, n in sorted(c.items(), key=str))
+                                         for kind, c in x["verdicts"].items() if c))
         t, p = x["log_bf_threshold"], x["null_pass_rate"]
         print(f"  calibrated log BF threshold: min {t['min']:.2f}, median {t['median']:.2f}, max {t['max']:.2f}"
               f" ({t['not_finite']} not finite); null pass rate {100 * p['min']:.1f}-{100 * p['max']:.1f} %")

@@ -118,15 +118,34 @@ def test_the_corrected_model_runs_as_the_model_of_any_study(tmp_path):
 
 def test_no_effect_data_names_none_in_nearly_every_seed(tmp_path):
     """The false-discovery check on a small seed block: the gates are calibrated to at most 5 %."""
-    named, null_p = [], []
+    named, null_p, verdicts = [], [], []
     for seed in range(12):
         spec = _setup(tmp_path / f"s{seed}", {}, seed=100 + seed, base_factor=0.8 + 0.04 * seed)
         found = cosim.discover(spec, str(tmp_path / f"s{seed}" / "out"), plots=False)
         named.append(found["named_effect"])
         null_p.append(found["decision"]["gates"]["null_p_value"])
+        verdicts.append(found["verdict"])
     assert sum(n is not None for n in named) <= 1, named
+    # the base within noise: a disagreement is flagged at the 5 % level of each of its tests
+    assert set(verdicts) <= {"no_disagreement", "unexplained_disagreement", "effect_named"}
+    assert verdicts.count("no_disagreement") >= 9, verdicts
     # the best candidate's p-value against its own null: spread over [0, 1] on no-effect data
     assert all(0.0 <= p <= 1.0 for p in null_p) and 0.15 < np.median(null_p) < 0.85, null_p
+
+
+def test_a_misfit_no_library_effect_describes_is_named_none_but_reported_as_a_disagreement(tmp_path):
+    spec = _setup(tmp_path, {}, seed=6, base_factor=1.2)
+    data = tmp_path / "data.csv"
+    lines = data.read_text().splitlines()
+    for i, line in enumerate(lines):   # the extensor group's a lifted by 10 sigma: no effect moves it alone
+        study, case, q, value, sigma = line.split(",")
+        if case.startswith("extensor") and q == "a":
+            lines[i] = f"{study},{case},{q},{float(value) + 0.2:.6f},{sigma}"
+    data.write_text("\n".join(lines) + "\n")
+    found = cosim.discover(spec, str(tmp_path / "out"), plots=False)
+    assert found["named_effect"] is None and found["verdict"] == "unexplained_disagreement"
+    assert found["localisation"]["overall"]["p"] < 0.01 and found["localisation"]["disagreement"]
+    assert "outside the library" in (tmp_path / "out" / "report.md").read_text()
 
 
 def test_a_held_out_row_never_influences_the_decision(tmp_path):

@@ -55,6 +55,16 @@ def _gap_closed(before: dict, after: dict) -> float | None:
     return float((e0 - e1) / (e0 - 1.0))
 
 
+#: what a discovery concludes: an effect named; no effect named and the base model within noise; or
+#: none named although the base disagrees with the data beyond noise (a cause outside the library,
+#: several effects at once, or misstated sigmas)
+VERDICTS = ("effect_named", "no_disagreement", "unexplained_disagreement")
+
+
+def _verdict(named: bool, disagreement: bool) -> str:
+    return VERDICTS[0] if named else VERDICTS[2] if disagreement else VERDICTS[1]
+
+
 def _config_hash(d: Discovery, study_hashes: dict[str, str]) -> str:
     text = json.dumps(to_raw(d.spec), sort_keys=True, default=str) + "".join(
         sorted(f"{k}:{v}" for k, v in study_hashes.items()))
@@ -83,6 +93,7 @@ def summary(d: Discovery) -> dict[str, Any]:
     hold_before, hold_after = metrics(d.holdout, d.holdout_before), metrics(d.holdout, d.holdout_after)
     return {
         "named_effect": named.effect if named else None,
+        "verdict": _verdict(named is not None, d.localisation["disagreement"]),
         "location": [named.path] if named else [],
         "effect_parameters": effect_values,
         "effect_parameter_intervals": intervals,
@@ -147,6 +158,15 @@ def report_md(s: dict[str, Any]) -> str:
             lines += [f"Confusable with: {', '.join(s['cluster'])} (the data cannot tell them apart).", ""]
     else:
         lines += [f"**No effect named** ({s['decision']['reason']}).", ""]
+        o = s["localisation"]["overall"]
+        if s["verdict"] == "unexplained_disagreement":
+            lines += [f"The base model disagrees with the data beyond noise (training chi^2 {o['chi2']:.1f} "
+                      f"over {o['n']} rows, null p = {o['p']:.3g}, or a flagged group below) and no library "
+                      "effect explains it: its cause is outside the library, several effects act at once, "
+                      "or the sigmas are too small.", ""]
+        else:
+            lines += [f"The base model agrees with the data within noise (training chi^2 {o['chi2']:.1f} over "
+                      f"{o['n']} rows, null p = {o['p']:.3g}; no flagged group).", ""]
     lines += ["| candidate | inclusion probability | log Bayes factor | CV improvement | identifiable |",
               "|---|---|---|---|---|"]
     for c in s["candidates"][:10]:
