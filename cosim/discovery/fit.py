@@ -27,6 +27,10 @@ MISSING_PENALTY = 10.0
 _REL_STEP = 1e-3
 #: whitened sensitivity (per unit of x) below which no row sees a parameter
 UNSEEN_NORM = 1e-6
+#: stop when a step changes x by under 1e-4 of its size or chi^2 by under 1e-6 of itself: far below
+#: the parameters' uncertainty (intervals of a few %); tighter, the solvers' own numerical noise
+#: makes the last steps fail and shrink, each a model evaluation
+XTOL, FTOL = 1e-4, 1e-6
 
 
 @dataclass(frozen=True)
@@ -112,7 +116,7 @@ def fit(evaluator: Evaluator, rows: Sequence[MeasuredRow], params: Sequence[Para
         return np.column_stack([(_whitened(e, rows) - r0) / hi for e, hi in zip(evs, h)])
 
     sol = least_squares(fun, x0, jac=jac, bounds=(lower, upper), method="trf", x_scale="jac",
-                        max_nfev=max_nfev, xtol=1e-6, ftol=1e-8, gtol=1e-8)
+                        max_nfev=max_nfev, xtol=XTOL, ftol=FTOL, gtol=1e-8)
     x = sol.x
     ev = evaluate([x])[0]
     J = jac(x)
