@@ -146,6 +146,11 @@ class Screen:
             cv = np.where(cv0 > 0, (cv0 - cvk) / cv0, 0.0)
         return CandidateScores(phi[best], delta, log_bf, cv, chi2_0 - delta)
 
+    def base_shift(self, curve: Curve, r: np.ndarray, phi: float) -> np.ndarray:
+        """The re-tuning of the base parameters (in x) that the profile at amplitude ``phi`` assumes
+        on residual r (n,): the least-squares step along J that absorbs what it can of r + c(phi)."""
+        return -np.linalg.lstsq(self.J, np.asarray(r, float) + curve.at(np.array([phi]))[0], rcond=None)[0]
+
     def profile_interval(self, curve: Curve, r: np.ndarray, level: float = CHI2_95) -> tuple[float, float]:
         """The amplitudes whose chi^2 on residual r (n,), base re-tuned (linearly), lies within
         ``level`` of the best: the profile-likelihood interval along the evaluated response (its

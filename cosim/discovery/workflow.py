@@ -219,7 +219,9 @@ def run_discovery(source: str | dict, out_dir: str, *, workers: int = 1, executo
             blind = unseen(base.jacobian)
             seen = [p for p, b in zip(base_params, blind) if not b]
             held = point_of([p for p, b in zip(base_params, blind) if b], base.x[blind])
-            refit = fit(evaluator, train, (*seen, amp), fixed=held, x0=(*base.x[~blind], amp.start))
+            # started where the screen's linear profile puts the base at the screened amplitude
+            shift = screen.base_shift(curves[named.name], r0, amp.start)
+            refit = fit(evaluator, train, (*seen, amp), fixed=held, x0=(*(base.x + shift)[~blind], amp.start))
             corrected = _with_held(refit, base, base_params, blind)
             gain = base.chi2 - corrected.chi2
             expected = float(data_scores[decision.winner].delta_chi2[0])
