@@ -77,7 +77,8 @@ class _Shell:
     dN: tuple            # natural derivatives (nqp, nb, 3) at the quadrature points, xi- and eta-lines
     D: np.ndarray        # (nb, 3 * nqp * 3) the three dN side by side, for one matrix product
     M0: np.ndarray       # (3, nel, nqp, 3, 3) reference metrics G_a . G_b at the three point sets
-    P: np.ndarray        # (3 * nqp * 9, nb * nb) dN_Aa dN_Bb per point set, point and (a, b)
+    P: np.ndarray        # (nqp * 6, nb * nb) per point and Voigt strain (a, b) at its point set:
+                         # dN_Aa dN_Bb, + dN_Ab dN_Ba when a != b
     Bsel: np.ndarray     # (nqp, 6 * nb, 9) Voigt strain derivatives by the bases g_c at point set s, (s, c)
     C: np.ndarray        # (2, nel, nqp, 6, 6) Voigt G^ab G^cd and G^ac G^bd + G^ad G^bc
     dx: np.ndarray       # (nel, nqp)
@@ -120,7 +121,12 @@ def _shell(basis, ans: bool) -> _Shell:
     M0 = np.einsum("seqia,seqib->seqab", G, G)
     Ginv = np.linalg.inv(M0[0])
     nqp, nb = dN[0].shape[:2]
-    P = np.concatenate([np.einsum("qAa,qBb->qabAB", d, d).reshape(nqp * 9, nb * nb) for d in dN])
+    P = np.zeros((nqp, 6, nb, nb))
+    for c, ((a, b), s) in enumerate(zip(_VOIGT, _SETS)):
+        P[:, c] = np.einsum("qA,qB->qAB", dN[s][:, :, a], dN[s][:, :, b])
+        if a != b:
+            P[:, c] += np.einsum("qA,qB->qAB", dN[s][:, :, b], dN[s][:, :, a])
+    P = P.reshape(nqp * 6, nb * nb)
     dx = basis.quadrature[1][None, :] * np.abs(np.linalg.det(G[0]))
     out = _Shell(X=X, dN=dN, D=D, M0=M0, P=P, Bsel=_b_selector(dN), C=np.stack(_moduli(Ginv)), dx=dx)
     cache[ans] = out
@@ -324,16 +330,10 @@ def _b_matrix(sh: _Shell, g: np.ndarray) -> np.ndarray:
 
 
 def _geometric(sh: _Shell, S: np.ndarray) -> np.ndarray:
-    """(nel, nb, nb) initial-stress stiffness: sum_q dx dN S dN^T over each strain's sampling points."""
-    nel, nqp = S.shape[:2]
-    Sw = S * sh.dx[..., None]
-    m = np.zeros((nel, 3, nqp, 3, 3))
-    for s_, (a, b), col in ((0, (0, 0), 0), (0, (1, 1), 1), (0, (2, 2), 2), (0, (0, 1), 3), (1, (0, 2), 4),
-                            (2, (1, 2), 5)):
-        m[:, s_, :, a, b] = Sw[..., col]
-        m[:, s_, :, b, a] = Sw[..., col]
-    nb = sh.X.shape[1]
-    return _blocked(m.reshape(nel, -1), sh.P).reshape(nel, nb, nb)
+    """(nel, nb, nb) initial-stress stiffness: sum_q dx dN S dN^T over each strain's sampling points
+    (one product with the Voigt stresses: the six per point, not the 27 entries of three metrics)."""
+    nel, nb = S.shape[0], sh.X.shape[1]
+    return _blocked((S * sh.dx[..., None]).reshape(nel, -1), sh.P).reshape(nel, nb, nb)
 
 
 def assemble_ans(basis, u: np.ndarray, lam_e, mu_e, ans: bool = True, fibre: FibreLaw | None = None):
@@ -354,11 +354,13 @@ def assemble_ans(basis, u: np.ndarray, lam_e, mu_e, ans: bool = True, fibre: Fib
         S[toe.sel] += dD[..., None] * toe.A
         C[toe.sel] += d2D[..., None, None] * toe.A[..., :, None] * toe.A[..., None, :]
     B = _b_matrix(sh, g)                                           # (nel, nqp, 6, 3 nb)
-    Bw = (B * sh.dx[..., None, None]).transpose(0, 3, 1, 2).reshape(nel, 3 * nb, -1)
+    Bw = (B * sh.dx[..., None, None]).reshape(nel, -1, 3 * nb).transpose(0, 2, 1)   # a view, (nel, 3 nb, nqp 6)
     re = np.matmul(Bw, S.reshape(nel, -1, 1))[..., 0]
     CB = np.matmul(C, B).reshape(nel, -1, 3 * nb)
     Ke = np.matmul(Bw, CB).reshape(nel, nb, 3, nb, 3)
-    Ke += _geometric(sh, S)[:, :, None, :, None] * np.eye(3)[None, None, :, None, :]
+    Kg = _geometric(sh, S)
+    for i in range(3):                                             # the same for each displacement component
+        Ke[:, :, i, :, i] += Kg
     residual = np.bincount(k.edofs.ravel(), weights=re.ravel(), minlength=k.ndofs)
     data = np.bincount(k.csr_slot, weights=Ke.ravel(), minlength=k.csr_indices.size)
     tangent = sp.csr_matrix((data, k.csr_indices, k.csr_indptr), shape=(k.ndofs, k.ndofs))
