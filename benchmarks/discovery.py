@@ -159,6 +159,8 @@ def run_dataset(ctx: dict, ds: dd.Dataset) -> dict:
                     traceback=traceback.format_exc(limit=8))
         return {**line, "wall_s": time.perf_counter() - start}
     line.update(workflow=workflow_answer(found), top=top_candidates(found), evaluations=found["evaluations"],
+                signature_z={c["candidate"]: c["signature_z"] for c in found["candidates"]
+                             if c.get("signature_z") is not None},
                 cache_hits=found["cache_hits"], **baselines(found))
     line["wall_s"] = time.perf_counter() - start
     return line
@@ -267,6 +269,25 @@ def null_p_check(ps) -> dict:
             "ks_uniform_p": float(kstest(ps, "uniform").pvalue)}
 
 
+def signature_noise(results: list[dict]) -> dict:
+    """On the no-effect datasets, the variance of the data's coordinate along each candidate's signature
+    (N(0, 1) draws: variance 1) and the chance of one as large (chi^2 upper tail; Bonferroni over the
+    candidates for the largest): whether the benchmark's own noise draws are typical along the
+    directions the workflow tests, apart from whether the workflow's null is right."""
+    from scipy.stats import chi2
+    zs = defaultdict(list)
+    for r in results:
+        for name, z in (r.get("signature_z") or {}).items():
+            zs[name].append(z)
+    per = {name: {"n": len(v), "variance": float(np.mean(np.square(v))),
+                  "p_upper": float(chi2.sf(np.sum(np.square(v)), len(v)))} for name, v in zs.items() if v}
+    if not per:
+        return {"per_candidate": {}, "largest": None}
+    worst = max(per, key=lambda k: per[k]["variance"])
+    return {"per_candidate": per, "largest": {"candidate": worst, **per[worst],
+                                              "p_bonferroni": min(1.0, len(per) * per[worst]["p_upper"])}}
+
+
 def _inside(interval, value: float) -> bool:
     return interval is not None and interval[0] <= value <= interval[1]
 
@@ -301,6 +322,7 @@ def workflow_extras(results: list[dict]) -> dict:
         "verdicts": {kind: dict(Counter(r["workflow"].get("verdict") for r in group))
                      for kind, group in (("effect", eff), ("none", none), ("out_of_library", ool))},
         "null_p_values": null_p_check([r["workflow"].get("null_p_value") for r in none]),
+        "signature_noise": signature_noise(none),
         "parameter_error_median_relative": _median(rel), "parameter_error_n": len(rel),
         "interval_coverage": rate(covered),
         "interval_coverage_by_method": by_method,
@@ -427,6 +449,11 @@ def print_table(s: dict, levels) -> None:
               f"{fmt(x['gap_closed_median_named_correct'])}, ENR >= 3 with any gap "
               f"{fmt(x['gap_closed_median_at_snr3_any_gap'])}; "
               f"truth in named effect or its cluster (ENR >= 3): {fmt(x['cluster_contains_truth_at_snr3'])}")
+        big = x["signature_noise"]["largest"]
+        if big:
+            print(f"  no-effect data along the signatures: largest variance {big['variance']:.2f} "
+                  f"({big['candidate']}, n={big['n']}; 1 for N(0, 1) draws), chance of one as large "
+                  f"{big['p_bonferroni']:.3f} (Bonferroni over {len(x['signature_noise']['per_candidate'])})")
         print("  verdicts: " + "; ".join(f"{kind} " + ", ".join(f"{v} {n}" for v, n in sorted(c.items(), key=str))
                                          for kind, c in x["verdicts"].items() if c))
         t, p = x["log_bf_threshold"], x["null_pass_rate"]

@@ -91,6 +91,7 @@ def test_a_hidden_effect_is_named_at_its_location_and_the_held_out_gap_closes(tm
     spec = _setup(tmp_path, truth, seed=3, base_factor=1.3)
     found = cosim.discover(spec, str(tmp_path / "out"))
     assert found["named_effect"] == effect and found["location"] == [path]
+    assert next(c for c in found["candidates"] if c["location"] == [path])["signature_z"] > 3
     lo, hi = found["effect_parameter_intervals"][path]
     assert lo <= truth[path] <= hi
     assert found["base_parameters"]["mbd.passive.joints.pip.stiffness_Nm_per_rad"] == pytest.approx(
@@ -313,6 +314,24 @@ def test_the_profile_interval_of_a_linear_response_is_the_analytic_one_and_follo
     saturating = Curve(cand, amps, np.minimum(amps, 3.0)[:, None] * c[None, :])
     lo, hi = screen.profile_interval(saturating, -3.0 * c + rng.standard_normal(n) * 0.1)
     assert lo < 3.0 and hi == 6.0
+
+
+def test_the_signature_z_is_standard_normal_without_the_effect_and_large_with_it():
+    from cosim.discovery.library import candidates
+    from cosim.discovery.screen import Curve, Screen
+    rng = np.random.default_rng(5)
+    n = 60
+    cand = candidates(["pulley_laxity"], ("FDP",))[0]
+    J = rng.standard_normal((n, 2))
+    screen = Screen(J, np.arange(n) % 5)
+    c = rng.standard_normal(n)
+    amps = np.linspace(0.0, 6.0, 4)
+    curve = Curve(cand, amps, np.sqrt(amps)[:, None] * c[None, :])    # a bent response: only its direction counts
+    z = [screen.signature_z(curve, J @ rng.standard_normal(2) + rng.standard_normal(n)) for _ in range(2000)]
+    assert abs(np.mean(z)) < 0.1 and np.var(z) == pytest.approx(1.0, abs=0.1)
+    # data with the effect at amplitude 1 (residual = model - data = -response): z = |c off J| far out
+    with_effect = screen.signature_z(curve, -c + J @ [1.0, 2.0])
+    assert with_effect == pytest.approx(float(np.linalg.norm(screen.perp(c[None, :]))), rel=1e-9) and with_effect > 5
 
 
 def test_a_free_movement_study_split_over_workers_gives_the_records_of_one_run():

@@ -146,6 +146,15 @@ class Screen:
             cv = np.where(cv0 > 0, (cv0 - cvk) / cv0, 0.0)
         return CandidateScores(phi[best], delta, log_bf, cv, chi2_0 - delta)
 
+    def signature_z(self, curve: Curve, r: np.ndarray) -> float:
+        """Where residual r (n,) lies along the candidate's response at its farthest evaluated
+        amplitude (re-tuning projected out), in sigma: N(0, 1) on data without the effect, positive
+        where the data lean towards it."""
+        far = int(np.argmax(np.abs(curve.amplitudes - curve.candidate.null)))
+        u = self.perp(curve.responses[far][None, :])[0]
+        norm = float(np.linalg.norm(u))
+        return float(-u @ self.perp(np.asarray(r, float)[None, :])[0] / norm) if norm > 0 else 0.0
+
     def base_shift(self, curve: Curve, r: np.ndarray, phi: float) -> np.ndarray:
         """The re-tuning of the base parameters (in x) that the profile at amplitude ``phi`` assumes
         on residual r (n,): the least-squares step along J that absorbs what it can of r + c(phi)."""

@@ -206,7 +206,8 @@ def run_discovery(source: str | dict, out_dir: str, *, workers: int = 1, executo
         log_bf = np.array([s.log_bf[0] for s in data_scores])
         inclusion = inclusion_probabilities(log_bf[None, :])[0] if listed else np.zeros(0)
         decision = decide(data_scores, inclusion, curve_list, screen, null, thresholds)
-        scores = _score_table(listed, data_scores, inclusion, norms, cands)
+        scores = _score_table(listed, data_scores, inclusion, norms, cands,
+                              [screen.signature_z(cv, r0) for cv in curve_list])
 
         # 5. the corrected model: the named candidate refitted with the base parameters
         named = listed[decision.winner] if decision.winner is not None else None
@@ -275,7 +276,7 @@ def _check_quantities(path: str, rows, evaluation: Evaluation) -> None:
         raise ConfigError(problems)
 
 
-def _score_table(listed, data_scores, inclusion, norms, cands) -> list[dict]:
+def _score_table(listed, data_scores, inclusion, norms, cands, signature_z) -> list[dict]:
     """One entry per candidate, the scored (identifiable) ones first, best first."""
     table = []
     for i, c in enumerate(listed):
@@ -284,7 +285,7 @@ def _score_table(listed, data_scores, inclusion, norms, cands) -> list[dict]:
                       "score": float(s.log_bf[0]), "inclusion_probability": float(inclusion[i]),
                       "evidence": float(s.log_bf[0]), "delta_chi2": float(s.delta_chi2[0]),
                       "cv_improvement": float(s.cv_improvement[0]), "amplitude": float(s.amplitude[0]),
-                      "signature_norm": norms[c.name], "identifiable": True})
+                      "signature_norm": norms[c.name], "signature_z": signature_z[i], "identifiable": True})
     table.sort(key=lambda t: -t["inclusion_probability"])
     scored = {c.name for c in listed}
     for c in cands:
@@ -292,7 +293,7 @@ def _score_table(listed, data_scores, inclusion, norms, cands) -> list[dict]:
             table.append({"name": c.effect, "location": [c.path], "candidate": c.name, "score": None,
                           "inclusion_probability": 0.0, "evidence": None, "delta_chi2": None,
                           "cv_improvement": None, "amplitude": None, "signature_norm": norms.get(c.name, 0.0),
-                          "identifiable": False,
+                          "signature_z": None, "identifiable": False,
                           "why_not": "no training row sees it" if c.name in norms else "its evaluations failed"})
     return table
 
