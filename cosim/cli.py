@@ -203,7 +203,7 @@ def cmd_discover(args) -> int:
         print(f"named effect: {found['named_effect']} ({values})"
               + (f"; confusable with {', '.join(found['cluster'])}" if found["cluster"] else ""))
     else:
-        print(f"named effect: none ({found['decision']['reason']})")
+        print(f"named effect: none ({found['decision']['reason']}); verdict: {found['verdict']}")
     gap = found["holdout"]["gap_closed_fraction"]
     if found["holdout"]["rows"]:
         print(f"held-out rows: {found['holdout']['rows']}, gap closed: "

@@ -207,11 +207,11 @@ class _System:
         """:func:`packed_rhs_rows` at the states Y (rows) at time t (one for all rows, or one per
         row); the extra joint torques are left at zero unless ``torques`` (forces do not need them)."""
         model, drives, nq, m = self.model, self.drives, self.model.nq, len(Y)
-        ts = np.full(m, t) if np.ndim(t) == 0 else t
         excitation = _per_row(drives.excitation, t, m, model.muscles.n)
         force = (_per_row(drives.force, t, m, model.muscles.n) if drives.prescribed.any()
                  else np.zeros((m, model.muscles.n)))
         if torques and (model.friction is not None or model.orl is not None or self.external_torque is not None):
+            ts = np.full(m, t) if np.ndim(t) == 0 else t
             extra = np.array([_extra_torques(model, self.external_torque, ti, y[:nq], y[nq:2 * nq])
                               for ti, y in zip(ts, Y)])
         else:

@@ -128,7 +128,7 @@ def test_no_effect_data_names_none_in_nearly_every_seed(tmp_path):
         verdicts.append(found["verdict"])
     assert sum(n is not None for n in named) <= 1, named
     # the base within noise: a disagreement is flagged at the 5 % level of each of its tests
-    assert set(verdicts) <= {"no_disagreement", "unexplained_disagreement", "effect_named"}
+    assert verdicts.count("effect_named") == sum(n is not None for n in named), (verdicts, named)
     assert verdicts.count("no_disagreement") >= 9, verdicts
     # the best candidate's p-value against its own null: spread over [0, 1] on no-effect data
     assert all(0.0 <= p <= 1.0 for p in null_p) and 0.15 < np.median(null_p) < 0.85, null_p

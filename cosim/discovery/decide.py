@@ -27,6 +27,7 @@ cannot tell them apart.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -50,6 +51,26 @@ class NullScores:
     @property
     def n(self) -> int:
         return self.residuals.shape[0]
+
+    @cached_property
+    def adequacy_limits(self) -> np.ndarray:
+        """(K,) per candidate the ADEQUACY_QUANTILE of its chi^2 after it over the null datasets."""
+        if not self.scores:
+            return np.zeros(0)
+        return np.quantile(np.column_stack([s.chi2 for s in self.scores]), ADEQUACY_QUANTILE, axis=0)
+
+    @cached_property
+    def winners(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per null dataset: the best candidate's log BF, CV improvement, chi^2 after it, and its limit."""
+        if not self.scores:
+            zeros = np.zeros(self.n)
+            return np.full(self.n, -np.inf), zeros, zeros, np.full(self.n, np.inf)
+        k = np.argmax(self.inclusion, axis=1)
+        idx = np.arange(self.n)
+        bf = np.column_stack([s.log_bf for s in self.scores])[idx, k]
+        cv = np.column_stack([s.cv_improvement for s in self.scores])[idx, k]
+        chi2 = np.column_stack([s.chi2 for s in self.scores])[idx, k]
+        return bf, cv, chi2, self.adequacy_limits[k]
 
 
 def simulate_null(screen: Screen, curves: list[Curve], runs: int, rng: np.random.Generator) -> NullScores:
@@ -82,24 +103,10 @@ class Thresholds:
                               "(the fitted base model re-tuned to pure noise)"}
 
 
-def _winners(null: NullScores) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per null dataset: the best candidate's log BF, CV improvement, chi^2 after it, and its limit."""
-    if not null.scores:
-        zeros = np.zeros(null.n)
-        return np.full(null.n, -np.inf), zeros, zeros, np.full(null.n, np.inf)
-    k = np.argmax(null.inclusion, axis=1)
-    idx = np.arange(null.n)
-    bf = np.column_stack([s.log_bf for s in null.scores])[idx, k]
-    cv = np.column_stack([s.cv_improvement for s in null.scores])[idx, k]
-    chi2 = np.column_stack([s.chi2 for s in null.scores])
-    limits = np.quantile(chi2, ADEQUACY_QUANTILE, axis=0)
-    return bf, cv, chi2[idx, k], limits[k]
-
-
 def calibrate(null: NullScores, rate: float, seed: int) -> Thresholds:
     """The evidence threshold at which at most CALIBRATION_SHARE x ``rate`` of the null datasets
     pass every gate."""
-    bf, cv, chi2, limit = _winners(null)
+    bf, cv, chi2, limit = null.winners
     others = (cv > 0.0) & (chi2 <= limit)
     target = CALIBRATION_SHARE * rate
     order = np.sort(bf[others])[::-1]
@@ -126,13 +133,13 @@ def decide(data: list[CandidateScores], inclusion: np.ndarray, curves: list[Curv
         return Decision(None, "no identifiable candidate")
     k = int(np.argmax(inclusion))
     s = data[k]
-    adequacy_limit = float(np.quantile(null.scores[k].chi2, ADEQUACY_QUANTILE))
+    adequacy_limit = float(null.adequacy_limits[k])
     gates = {"log_bf": bool(s.log_bf[0] >= thresholds.log_bf),
              "cv_improvement": bool(s.cv_improvement[0] > thresholds.cv_improvement),
              "adequacy": bool(s.chi2[0] <= adequacy_limit)}
     # how often the best candidate of a simulated no-effect dataset scores at least as high: uniform
     # over no-effect data when the null is right (a check of the calibration across datasets)
-    null_p = float(np.mean(_winners(null)[0] >= s.log_bf[0]))
+    null_p = float(np.mean(null.winners[0] >= s.log_bf[0]))
     info = {"candidate": k, "passed": gates, "chi2_after": float(s.chi2[0]), "adequacy_limit": adequacy_limit,
             "null_p_value": null_p}
     failed = [g for g, ok in gates.items() if not ok]
