@@ -208,6 +208,10 @@ class SolverConfig:
                                      "model's prediction (trust-region style)")
     initial_shift: float = setting(Number(ge=0), 1e-3, doc="Levenberg shift [-] (relative to the mean "
                                    "tangent diagonal) the Newton iterations of a posture step start with")
+    warm_initial_shift: float = setting(Number(ge=0), 0.0, doc="the Levenberg shift [-] a posture step "
+                                        "starts with when it starts from a neighbour's solution (a sweep's or "
+                                        "a discovery's warm start): Newton is then already close, and a shift "
+                                        "only slows it")
     damping: float = setting(Number(gt=0), 1e-3, doc="smallest shift [-] set after a short step")
     tolerance: float = setting(Number(gt=0), 1e-6, doc="residual tolerance [-], relative to the larger "
                                "of the applied tendon load and 1 N")

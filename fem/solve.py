@@ -279,7 +279,7 @@ def kinematic_guess(model: FEModel, posture: dict) -> np.ndarray:
 
 def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: FESolution,
           describe, solver: OrderedSolver | None = None,
-          end_guess: np.ndarray | None = None) -> tuple[np.ndarray, bool, str]:
+          end_guess: np.ndarray | None = None, initial_shift: float | None = None) -> tuple[np.ndarray, bool, str]:
     """Take ``state_at(fraction) -> (posture, load)`` from fraction 0 to 1 adaptively.
 
     Predictor (co-rotational secant): every accepted state is pulled back into
@@ -293,6 +293,8 @@ def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: 
     :func:`kinematic_guess`. With a fixed posture (the force ramp) it is the
     ordinary secant. ``end_guess`` (deviations, as the history's) is one more
     candidate for the step to the full fraction: a neighbour's solution there.
+    ``initial_shift``: the Levenberg shift of the posture steps (default
+    ``solver.initial_shift``; the force steps start unshifted).
     """
     cfg = model.config.solver
     done, delta, cuts, failures = 0.0, 1.0 / steps, 0, 0
@@ -329,7 +331,8 @@ def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: 
                           atol=atol, max_iter=cfg.max_iterations,
                           energy=lambda x: potential_energy(model, x, posture, load),
                           damp_short_steps=cfg.damp_short_steps,
-                          initial_shift=cfg.initial_shift if phase == "posture" else 0.0,
+                          initial_shift=(cfg.initial_shift if initial_shift is None else initial_shift)
+                          if phase == "posture" else 0.0,
                           damping=cfg.damping, linear_solver=solver,
                           stall_iterations=cfg.stall_iterations,
                           retract=_retraction(model, posture) if cfg.retract_steps else None)
@@ -383,7 +386,7 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     force ramp runs (the path from rest is the same, so is the result). ``warm``: a
     neighbour's solution at this posture (:func:`warm_guess`, e.g. another modulus; it
     replaces ``u0``): the posture ramp goes to it in one step (halved if Newton fails
-    from there), and the step of the force ramp to the full load starts from its loaded
+    from there; the step starts with ``solver.warm_initial_shift``), and the step of the force ramp to the full load starts from its loaded
     state when that has the lower energy; the equilibrium reached is the one next to the
     neighbour's, to solver tolerance.
     """
@@ -409,7 +412,8 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     log.info("solving posture %s under %s (%d dofs)", _degrees(posture),
              ", ".join(f"{k} {v:.3g} N" for k, v in tendon_forces.items()) or "no tendon force", model.ndofs)
     u, ok, msg = _ramp(model, u, lambda f: (at(f), zero), "posture", steps,
-                       out, lambda f: "posture " + _degrees(at(f)), solver)
+                       out, lambda f: "posture " + _degrees(at(f)), solver,
+                       initial_shift=model.config.solver.warm_initial_shift if warm is not None else None)
     out.u_unloaded = u
     if not ok:
         out.message = msg

@@ -220,6 +220,14 @@ def test_warm_guess_from_a_neighbouring_modulus_reaches_the_cold_equilibrium_in_
     for key in a:
         assert b[key] == pytest.approx(a[key], rel=1e-5, abs=1e-9)
     assert np.max(np.abs(warm.u_loaded - cold.u_loaded)) < 1e-7     # metres
+    # the warm posture step starts unshifted (solver.warm_initial_shift): the shift of a ramp from rest
+    # would only damp the first steps of a Newton solve that starts close
+    shifted = cosim.load_config(path, ["fem.mesh.size_mm=3", "fem.regions.lateral_bands.modulus_MPa=94.8",
+                                       "fem.solver.warm_initial_shift=1e-3"])
+    damped = solve_posture(build_fe_model(shifted.anatomy, shifted.fem), posture, forces,
+                           warm=warm_guess(m0, neighbour))
+    assert damped.converged and warm.steps[0].iterations < damped.steps[0].iterations
+    assert np.max(np.abs(warm.u_loaded - damped.u_loaded)) < 1e-7
 
 
 def test_surrogate_answers_near_samples_solves_far_ones_and_is_exact_on_a_plane():
