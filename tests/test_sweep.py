@@ -1,6 +1,7 @@
 """Sweeps: spec errors, expansion, the store, kill-and-resume, and executor identity."""
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -301,6 +302,16 @@ def test_warm_started_fe_sweep_killed_and_resumed_gives_the_uninterrupted_values
         "warm_start": True})
     reference = run_sweep(spec, str(tmp_path / "ref"), workers=1, plots=False)
     assert reference["n_failed"] == 0 and reference["warm_start"]["s"]["warm_cases"] == 8
+    # the TS : CS slip force ratio is mapped like the strains: its range over the levels; softer lateral
+    # bands pass less of the load to the terminal slip
+    by_factor = {c["labels"].get("factor", 1.0): c["results"]["p3"]["slip_force_ratio"] for c in reference["cases"]}
+    ratios = [by_factor[f] for f in sorted(by_factor)]
+    assert ratios[0] < by_factor[1.0] < ratios[-1]
+    found = reference["findings"]["slip_force_ratio_ranges"]["p3"]
+    assert (found["min"], found["nominal"], found["max"]) == (min(ratios), by_factor[1.0], max(ratios))
+    with open(tmp_path / "ref" / "strain_ranges.csv") as fh:
+        row = next(csv.DictReader(fh))
+    assert float(row["ratio_max"]) == pytest.approx(max(ratios), rel=1e-9)
     summary = _kill_and_resume(spec, tmp_path / "out", 9)
     assert _results(summary) == _results(reference)
     try:

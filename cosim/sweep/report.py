@@ -1,7 +1,8 @@
 """Sweep reports: summary.json, CSV tables and the findings the reference study reports.
 
 Findings (Jadelis et al. 2023, sections 3.1-3.2): slip-strain ranges per posture across the
-modulus levels; the largest fingertip-force magnitude and direction changes
+modulus levels; the ranges of the load-induced TS : CS slip force ratio per posture (the
+trade against Lee et al. 2008's ratio, about 1.7); the largest fingertip-force magnitude and direction changes
 with modulus per muscle; the effect of each adhesion configuration relative to
 the reference one (all adhesions); and each axis's influence (tornado).
 Result keys are read by dotted path (``report:`` in the spec), so any study
@@ -21,6 +22,7 @@ from .spec import SweepSpec
 __all__ = ["rows", "findings", "write_reports", "sweep_hash", "warm_start_saving"]
 
 _STRAINS = ("CS", "TS")
+_RATIO = "slip_force_ratio"
 
 
 def _get(record: dict, dotted: str) -> Any:
@@ -53,7 +55,7 @@ def rows(spec: SweepSpec, records: list[dict]) -> list[dict]:
             out.append({"case_id": rec["id"], "base": rec.get("base"), "configuration": labels.get("configuration", ""),
                         "axis": labels.get("axis") or "", "factor": labels.get("factor"),
                         "value": labels.get("value"), "record": name, "status": rec.get("status"),
-                        "CS": strain.get("CS"), "TS": strain.get("TS"),
+                        "CS": strain.get("CS"), "TS": strain.get("TS"), "slip_force_ratio": _get(r, keys.ratio),
                         "magnitude": _get(r, keys.magnitude), "direction": _get(r, keys.direction),
                         "newton_iterations": r.get("newton_iterations")})
     return out
@@ -73,21 +75,18 @@ def findings(spec: SweepSpec, rs: list[dict]) -> dict:
     swept = [r for r in ok if r["configuration"] == reference]
     out: dict[str, Any] = {"reference_configuration": reference}
 
-    strain: dict[str, dict] = {}
-    for r in swept:
-        for key in _STRAINS:
-            if r[key] is not None:
-                s = strain.setdefault(r["record"], {}).setdefault(key, {"min": r[key], "max": r[key]})
-                s["min"], s["max"] = min(s["min"], r[key]), max(s["max"], r[key])
-    for name, per in strain.items():
-        for key, s in per.items():
-            s["nominal"] = nominal.get(name, {}).get(key)
+    strain = _ranges(swept, nominal, _STRAINS)
     if strain:
         out["strain_ranges_percent"] = strain
         out["strain_range_all_postures_percent"] = {
             key: [min(p[key]["min"] for p in strain.values() if key in p),
                   max(p[key]["max"] for p in strain.values() if key in p)]
             for key in _STRAINS if any(key in p for p in strain.values())}
+    ratio = {name: per[_RATIO] for name, per in _ranges(swept, nominal, (_RATIO,)).items()}
+    if ratio:
+        out["slip_force_ratio_ranges"] = ratio
+        out["slip_force_ratio_range_all_postures"] = [min(p["min"] for p in ratio.values()),
+                                                      max(p["max"] for p in ratio.values())]
 
     forces: dict[str, dict] = {}
     for r in swept:
@@ -127,6 +126,20 @@ def findings(spec: SweepSpec, rs: list[dict]) -> dict:
     return out
 
 
+def _ranges(swept: list[dict], nominal: dict[str, dict], keys: tuple[str, ...]) -> dict[str, dict]:
+    """Record name -> key -> {min, max, nominal} of the rows' values over the sweep."""
+    out: dict[str, dict] = {}
+    for r in swept:
+        for key in keys:
+            if r[key] is not None:
+                s = out.setdefault(r["record"], {}).setdefault(key, {"min": r[key], "max": r[key]})
+                s["min"], s["max"] = min(s["min"], r[key]), max(s["max"], r[key])
+    for name, per in out.items():
+        for key, s in per.items():
+            s["nominal"] = nominal.get(name, {}).get(key)
+    return out
+
+
 def _metrics(group: list[dict]) -> dict[str, float]:
     """The tornado's metrics for one axis point: posture-mean strains, per-record forces."""
     m: dict[str, float] = {}
@@ -134,6 +147,9 @@ def _metrics(group: list[dict]) -> dict[str, float]:
         values = [r[key] for r in group if r[key] is not None]
         if values:
             m[f"{key} strain, mean over postures [%]"] = sum(values) / len(values)
+    ratios = [r[_RATIO] for r in group if r[_RATIO] is not None]
+    if ratios:
+        m["TS : CS slip force ratio, mean over postures [-]"] = sum(ratios) / len(ratios)
     for r in group:
         if r["magnitude"] is not None:
             m[f"{r['record']} fingertip force [N]"] = r["magnitude"]
@@ -186,7 +202,7 @@ def warm_start_saving(records: list[dict]) -> dict:
 
 
 _COLUMNS = ("case_id", "base", "configuration", "axis", "factor", "value", "record", "status", "CS", "TS",
-            "magnitude", "direction", "newton_iterations")
+            "slip_force_ratio", "magnitude", "direction", "newton_iterations")
 
 
 def write_reports(spec: SweepSpec, cases: list[Case], records: list[dict], out_dir: str,
@@ -219,9 +235,12 @@ def write_reports(spec: SweepSpec, cases: list[Case], records: list[dict], out_d
 
 def _write_findings_tables(found: dict, out_dir: str) -> None:
     if "strain_ranges_percent" in found:
+        ratio = found.get("slip_force_ratio_ranges", {})
         write_csv(os.path.join(out_dir, "strain_ranges.csv"),
-                  ("posture", "CS_min", "CS_nominal", "CS_max", "TS_min", "TS_nominal", "TS_max"),
-                  ([name, *(per.get(k, {}).get(q, "") for k in _STRAINS for q in ("min", "nominal", "max"))]
+                  ("posture", "CS_min", "CS_nominal", "CS_max", "TS_min", "TS_nominal", "TS_max",
+                   "ratio_min", "ratio_nominal", "ratio_max"),
+                  ([name, *(per.get(k, {}).get(q, "") for k in _STRAINS for q in ("min", "nominal", "max")),
+                    *(ratio.get(name, {}).get(q, "") for q in ("min", "nominal", "max"))]
                    for name, per in found["strain_ranges_percent"].items()))
     if "fingertip_forces" in found:
         cols = ("nominal_magnitude", "magnitude_min", "magnitude_max", "largest_magnitude_change",

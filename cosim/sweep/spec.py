@@ -87,6 +87,8 @@ class ReportKeys:
     magnitude: str = setting(Text(), "cosimulated.magnitude_N", doc="fingertip force magnitude [N]")
     direction: str = setting(Text(), "cosimulated.direction_deg", doc="fingertip force direction "
                              "in the sagittal plane [deg]")
+    ratio: str = setting(Text(), "slip_force_ratio", doc="load-induced terminal : central slip force "
+                         "ratio [-] (Lee et al. 2008, J Biomech Eng, report about 1.7)")
     reference_configuration: str = setting(Text(), "", doc="configuration the others are compared "
                                            "with; default: the first")
 
