@@ -86,9 +86,15 @@ def test_export_osim_command_writes_the_model(tmp_path):
 def test_fe_strain_study_writes_the_public_summary(tmp_path):
     cfg = cosim.load_config(os.path.join(CONFIGS, "validate_strain.yaml"), overrides=[
         "fem.mesh.size_mm=2.5",
-        "study.postures=[{name: posture_1, posture_deg: {}}, {name: posture_3, posture_deg: {pip: 45, dip: 30}}]"])
+        "study.postures=[{name: posture_1, posture_deg: {}}, {name: posture_3, posture_deg: {pip: 45, dip: 30}},"
+        " {name: again, posture_deg: {dip: 30, pip: 45}}]"])
     result = cosim.run(cfg, str(tmp_path))
     s = result.summary()
+    # a posture listed twice is solved once: the repeat is the first record under its own name
+    first, again = s["cases"][1], s["cases"][2]
+    assert again["same_as"] == "posture_3" and again["newton_iterations"] == 0 < first["newton_iterations"]
+    assert {k: v for k, v in again.items() if k not in ("name", "same_as", "newton_iterations")} == \
+        {k: v for k, v in first.items() if k not in ("name", "newton_iterations")}
     assert set(s) >= {"config_hash", "versions", "cases"}
     assert s["all_converged"] and result.converged
     assert result.newton_iterations == sum(c["newton_iterations"] for c in s["cases"])

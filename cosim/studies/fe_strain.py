@@ -3,13 +3,16 @@
 Per posture: ramp the joints from rest, then the tendon forces; report the
 slip strains of Eq. 1, the joint moments (loaded and unloaded), spring-group
 forces, the slip forces (loaded minus unloaded, as Lee et al. 2008 measured
-them), contact and convergence. Each posture's record is written as soon as
+them), contact and convergence. A posture listed again (the same joint angles) is
+not solved again: its record is the first one's, with ``same_as`` naming it and no
+Newton iterations of its own. Each posture's record is written as soon as
 it is solved, so an interrupted run keeps what it finished. Lee et al. 2008's
 findings on the slip forces are checked on the converged postures
 (:mod:`cosim.studies.transmission`).
 """
 from __future__ import annotations
 
+import copy
 import logging
 import os
 
@@ -86,12 +89,20 @@ def run(cfg, out_dir: str, options: RunOptions = RunOptions()) -> StudyResult:
     capacity = {end: sum(f0.get(m, 0.0) for m, e in DEFAULT_FE_TENDONS.items() if e == end) for end in forces}
     warnings = force_warnings("tendon_forces_N", forces, capacity, what="tendon force")
     cases = []
+    solved: dict[tuple, tuple] = {}   # joint angles -> (solution, record) of the first posture with them
     for i, named in enumerate(study.postures):
-        guess = warm_start.guess(model, dict(named.posture), forces) if warm_start else None
-        sol = solve_posture(model, dict(named.posture), forces, warm=guess)
-        if warm_start:
-            warm_start.solved(model, sol)
-        rec = posture_record(model, sol, named.name)
+        angles = tuple(sorted(named.posture.items()))
+        guess = None
+        if angles in solved:  # a repeated posture (Table 2 lists two twice): the same solve, so its solution
+            sol, first = solved[angles]
+            rec = {**copy.deepcopy(first), "name": named.name, "newton_iterations": 0, "same_as": first["name"]}
+        else:
+            guess = warm_start.guess(model, dict(named.posture), forces) if warm_start else None
+            sol = solve_posture(model, dict(named.posture), forces, warm=guess)
+            if warm_start:
+                warm_start.solved(model, sol)
+            rec = posture_record(model, sol, named.name)
+            solved[angles] = (sol, copy.deepcopy(rec))
         if named.name in measured:
             rec["measured_percent"] = {k: {"mean": m, "sd": s} for k, (m, s) in measured[named.name].items()}
         if guess is not None:
