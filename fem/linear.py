@@ -28,6 +28,7 @@ reused ordering:
 """
 from __future__ import annotations
 
+import hashlib
 import warnings
 from typing import Optional
 
@@ -62,6 +63,18 @@ def factorise(A: sp.spmatrix) -> Optional[spl.SuperLU]:
             return None
 
 
+def _fingerprint(A: sp.csc_matrix) -> str:
+    """Hash of a sparsity pattern (sorted CSC index arrays)."""
+    return hashlib.sha1(np.ascontiguousarray(A.indptr).tobytes()
+                        + np.ascontiguousarray(A.indices).tobytes()).hexdigest()
+
+
+#: fill-reducing orderings by pattern, shared by the solvers of a process (one per posture
+#: solve: a sweep's cases on one mesh compute it once); the oldest dropped beyond _PATTERNS_KEPT
+_ORDERINGS: dict[str, tuple] = {}
+_PATTERNS_KEPT = 4
+
+
 class OrderedSolver:
     """Sparse LU solves of a sequence of symmetric matrices with one sparsity pattern.
 
@@ -72,8 +85,9 @@ class OrderedSolver:
     solve and reused while the pattern stays the same: the matrix is permuted
     symmetrically through a precomputed map of its data array and factorised
     in natural order, which skips SuperLU's ordering phase with the same fill.
-    A matrix of another pattern is factorised from scratch and its ordering
-    kept. The LU itself is not reused (e.g. as a Krylov preconditioner): the
+    A matrix of a pattern not seen before in this process is factorised from
+    scratch and its ordering kept for every solver (a sweep's cases on one mesh
+    order it once). The LU itself is not reused (e.g. as a Krylov preconditioner): the
     tangent changes too much between iterations, with contact nodes switching
     and the Levenberg shift moving.
 
@@ -87,19 +101,30 @@ class OrderedSolver:
         self.factorisations = 0
         self._key = None
 
-    def _prepare(self, A: sp.csc_matrix):
+    def _prepare(self, A: sp.csc_matrix) -> bool:
+        """Order ``A``'s pattern (one SuperLU factorisation) and keep the ordering; False: singular.
+
+        The factorisation itself is not used: every solve factorises the permuted matrix in
+        natural order, so a solution does not depend on whether this process saw the pattern
+        before (a resumed sweep gives the values of an uninterrupted one, bit for bit).
+        """
         lu = factorise(A)
         if lu is None:
             self._key = None
-            return lu
+            return False
         perm = np.argsort(lu.perm_c)       # A Pc = A[:, perm]; SymmetricMode permutes rows alike
         tagged = sp.csc_matrix((np.arange(1, A.nnz + 1, dtype=float), A.indices, A.indptr), shape=A.shape)
         tagged = tagged[perm][:, perm].tocsc()
         tagged.sort_indices()
+        self._keep(A, (perm, tagged.data.astype(np.int64) - 1, (tagged.indices, tagged.indptr)))
+        while len(_ORDERINGS) >= _PATTERNS_KEPT:
+            _ORDERINGS.pop(next(iter(_ORDERINGS)))
+        _ORDERINGS[_fingerprint(A)] = (self._perm, self._map, self._pattern)
+        return True
+
+    def _keep(self, A: sp.csc_matrix, ordering: tuple) -> None:
         self._key = (A.indptr, A.indices)   # the caller's arrays: later matrices often share them
-        self._perm, self._map = perm, tagged.data.astype(np.int64) - 1
-        self._pattern = (tagged.indices, tagged.indptr)
-        return lu
+        self._perm, self._map, self._pattern = ordering
 
     def solve(self, A: sp.spmatrix, b: np.ndarray) -> Optional[np.ndarray]:
         """Solve ``A x = b``.
@@ -130,8 +155,11 @@ class OrderedSolver:
                     and A.indices.shape == self._key[1].shape and np.array_equal(A.indptr, self._key[0])
                     and np.array_equal(A.indices, self._key[1]))
         if not same:
-            lu = self._prepare(A)
-            return None if lu is None else lu.solve(b)
+            known = _ORDERINGS.get(_fingerprint(A))   # the pattern of another solver's matrices (same mesh)
+            if known is not None:
+                self._keep(A, known)
+            elif not self._prepare(A):
+                return None
         B = sp.csc_matrix((A.data[self._map], *self._pattern), shape=A.shape)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -28,6 +28,7 @@ solid's CSR data); :func:`potential_energy` gives Pi alone, for line searches.
 """
 from __future__ import annotations
 
+import hashlib
 import weakref
 from dataclasses import dataclass
 
@@ -164,20 +165,33 @@ def _block_slots(tangent: sp.csr_matrix, dofs: np.ndarray) -> np.ndarray:
 
 
 def _pattern(model: FEModel):
-    """(indptr, indices, block slots) of the tangent, computed once per model."""
+    """(indptr, indices, block slots) of the tangent, computed once per mesh.
+
+    The pattern depends on the elements and their dofs alone, so the models of a sweep over
+    moduli or springs (one model per case) share it.
+    """
     cached = _PATTERNS.get(id(model))
     if cached is not None and cached[0]() is model:
         return cached[1]
-    _, _, K = assemble_svk(model.basis, np.zeros(model.ndofs), model.lam, model.mu)
-    K = K.tocsr()
-    if not K.has_sorted_indices:
-        K = K.sorted_indices()  # a copy: never sort the solid kernel's cached arrays in place
-    out = (K.indptr, K.indices, _block_slots(K, model.dofs))
+    topology = hashlib.sha1(np.ascontiguousarray(model.mesh.hexes).tobytes()
+                            + np.ascontiguousarray(model.dofs).tobytes()).hexdigest()
+    out = _PATTERNS_OF_MESH.get(topology)
+    if out is None:
+        _, _, K = assemble_svk(model.basis, np.zeros(model.ndofs), model.lam, model.mu)
+        K = K.tocsr()
+        if not K.has_sorted_indices:
+            K = K.sorted_indices()  # a copy: never sort the solid kernel's cached arrays in place
+        out = (K.indptr, K.indices, _block_slots(K, model.dofs))
+        while len(_PATTERNS_OF_MESH) >= _MESHES_KEPT:
+            _PATTERNS_OF_MESH.pop(next(iter(_PATTERNS_OF_MESH)))
+        _PATTERNS_OF_MESH[topology] = out
     _PATTERNS[id(model)] = (weakref.ref(model), out)
     return out
 
 
 _PATTERNS: dict = {}  # id(model) -> (weak reference, pattern): FEModel is not hashable
+_PATTERNS_OF_MESH: dict = {}  # hash of the elements and dofs -> pattern (the oldest dropped beyond _MESHES_KEPT)
+_MESHES_KEPT = 4
 
 
 def _svk_energy(model: FEModel, u: np.ndarray) -> float:

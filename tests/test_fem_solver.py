@@ -200,3 +200,29 @@ def test_retracted_steps_reach_the_same_equilibrium():
     assert iterations[True] != iterations[False]   # the retraction did act on the path
     for key in ("CS", "TS"):
         assert strains[True][key] == pytest.approx(strains[False][key], abs=1e-9)
+
+
+def test_models_of_one_mesh_share_the_tangent_pattern_and_its_ordering(monkeypatch):
+    """A sweep builds one model per case: the sparsity pattern and SuperLU's fill-reducing ordering
+    depend on the mesh alone, so the second model of the mesh neither assembles the pattern nor
+    orders it again, and its solution is the one it gets without the caches, bit for bit."""
+    import fem.linear
+    import fem.model
+    from fem.solve import solve_posture
+    first = _model(None, "fem.mesh.size_mm=3.1")     # a mesh no other test builds: nothing cached yet
+    solve_posture(first, MILD, {"EDC": 5.0})
+    calls = {"order": 0, "pattern": 0}
+    factorise, assemble = fem.linear.factorise, fem.model.assemble_svk
+    monkeypatch.setattr(fem.linear, "factorise", lambda A: calls.__setitem__("order", calls["order"] + 1) or factorise(A))
+    monkeypatch.setattr(fem.model, "assemble_svk",
+                        lambda *a, **k: calls.__setitem__("pattern", calls["pattern"] + 1) or assemble(*a, **k))
+    stiffer = _model(None, "fem.mesh.size_mm=3.1", "fem.regions.lateral_bands.modulus_MPa=120")
+    shared = solve_posture(stiffer, MILD, {"EDC": 5.0})
+    assert calls == {"order": 0, "pattern": 0}
+    fem.linear._ORDERINGS.clear()
+    fem.model._PATTERNS_OF_MESH.clear()
+    fem.model._PATTERNS.clear()
+    own = solve_posture(stiffer, MILD, {"EDC": 5.0})
+    assert calls["order"] == 1 and calls["pattern"] == 1
+    assert shared.converged and own.converged
+    assert np.array_equal(shared.u_loaded, own.u_loaded)
