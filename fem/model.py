@@ -76,13 +76,33 @@ class FEModel:
         return self.anatomy.free_joints()
 
 
+def _mesh_and_basis(anatomy: Anatomy, cfg: FemConfig):
+    """The apparatus mesh and its basis, kept for the last few geometries of the process.
+
+    The mesh is a pure function of the anatomy, ``fem.geometry``, ``fem.mesh`` and the regions'
+    thicknesses, and its arrays are read-only: a sweep over moduli or springs (one model per
+    case) meshes once.
+    """
+    key = (anatomy, cfg.geometry, cfg.mesh, tuple(cfg.regions[name].thickness for name in REGIONS))
+    kept = _MESHES.get(key)
+    if kept is None:
+        mesh = build_apparatus_mesh(anatomy, cfg)
+        skmesh = MeshHex(mesh.points.T.copy(), mesh.hexes.T.copy())
+        basis = Basis(skmesh, ElementVector(ElementHex1()), intorder=2)  # 2x2x2 Gauss: exact enough, 8x cheaper than the default
+        if np.any(basis.mapping.detDF(basis.X) <= 0):
+            raise ValueError("apparatus mesh has inverted hexahedra")
+        while len(_MESHES) >= _MESHES_KEPT:
+            _MESHES.pop(next(iter(_MESHES)))
+        _MESHES[key] = kept = (mesh, basis)
+    return kept
+
+
+_MESHES: dict = {}   # (anatomy, geometry, mesh settings, thicknesses) -> (mesh, basis)
+
+
 def build_fe_model(anatomy: Anatomy, cfg: FemConfig) -> FEModel:
     """Mesh, basis, materials, springs and contact sets from the validated config."""
-    mesh = build_apparatus_mesh(anatomy, cfg)
-    skmesh = MeshHex(mesh.points.T.copy(), mesh.hexes.T.copy())
-    basis = Basis(skmesh, ElementVector(ElementHex1()), intorder=2)  # 2x2x2 Gauss: exact enough, 8x cheaper than the default
-    if np.any(basis.mapping.detDF(basis.X) <= 0):
-        raise ValueError("apparatus mesh has inverted hexahedra")
+    mesh, basis = _mesh_and_basis(anatomy, cfg)
     E = np.array([cfg.regions[REGIONS[r]].modulus for r in mesh.region])
     nu = np.array([cfg.regions[REGIONS[r]].poisson_ratio for r in mesh.region])
     lam, mu = lame(E, nu)
