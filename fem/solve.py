@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import logging
 import time
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -134,12 +135,17 @@ def _skin(model: FEModel, posture: dict) -> tuple[np.ndarray, np.ndarray]:
     energy 200 times the equilibrium one, with centimetre first increments).
     """
     half = model.config.solver.predictor_blend
-    centres = joint_axes(model.anatomy, {})
     x = model.mesh.pattern[:, 0]
     names = [j for j in model.joints if posture.get(j, 0.0) != 0.0]
     if not names:
         N = len(x)
-        return np.broadcast_to(np.eye(3), (N, 3, 3)), np.zeros((N, 3))
+        return np.broadcast_to(np.eye(3), (N, 3, 3)), np.broadcast_to(np.zeros(3), (N, 3))
+    # a ramp and its neighbours ask for the same posture several times: the skin of the last few is kept
+    key = (id(model.mesh), model.anatomy, half, tuple(sorted((j, float(posture[j])) for j in names)))
+    kept = _SKINS.get(key)
+    if kept is not None and kept[0]() is model.mesh:
+        return kept[1]
+    centres = joint_axes(model.anatomy, {})
     W = np.column_stack([_blend((x - centres[j][0][0] + half) / (2 * half)) if half > 0
                          else (x >= centres[j][0][0]).astype(float) for j in names])
     rows, inverse = np.unique(np.round(W, 12), axis=0, return_inverse=True)
@@ -150,7 +156,16 @@ def _skin(model: FEModel, posture: dict) -> tuple[np.ndarray, np.ndarray]:
         Rs[i] = R @ R0.T
         ts[i] = p - Rs[i] @ p0
     inverse = inverse.ravel()
-    return Rs[inverse], ts[inverse]
+    skin = (Rs[inverse], ts[inverse])
+    for a in skin:
+        a.setflags(write=False)
+    while len(_SKINS) >= 16:
+        _SKINS.pop(next(iter(_SKINS)))
+    _SKINS[key] = (weakref.ref(model.mesh), skin)
+    return skin
+
+
+_SKINS: dict = {}   # (mesh id, anatomy, blend, joint angles) -> (weak reference to the mesh, skin)
 
 
 def _pull(model: FEModel, u: np.ndarray, skin) -> np.ndarray:
