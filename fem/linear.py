@@ -36,6 +36,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
 
+from .cache import Recent
+
 __all__ = ["OrderedSolver", "factorise"]
 
 
@@ -70,9 +72,8 @@ def _fingerprint(A: sp.csc_matrix) -> str:
 
 
 #: fill-reducing orderings by pattern, shared by the solvers of a process (one per posture
-#: solve: a sweep's cases on one mesh compute it once); the oldest dropped beyond _PATTERNS_KEPT
-_ORDERINGS: dict[str, tuple] = {}
-_PATTERNS_KEPT = 4
+#: solve: a sweep's cases on one mesh compute it once)
+_ORDERINGS = Recent(4)
 
 
 class OrderedSolver:
@@ -117,9 +118,7 @@ class OrderedSolver:
         tagged = tagged[perm][:, perm].tocsc()
         tagged.sort_indices()
         self._keep(A, (perm, tagged.data.astype(np.int64) - 1, (tagged.indices, tagged.indptr)))
-        while len(_ORDERINGS) >= _PATTERNS_KEPT:
-            _ORDERINGS.pop(next(iter(_ORDERINGS)))
-        _ORDERINGS[_fingerprint(A)] = (self._perm, self._map, self._pattern)
+        _ORDERINGS.put(_fingerprint(A), (self._perm, self._map, self._pattern))
         return True
 
     def _keep(self, A: sp.csc_matrix, ordering: tuple) -> None:

@@ -38,6 +38,7 @@ from skfem import Basis, ElementHex1, ElementVector, MeshHex
 
 from cosim.core.anatomy import DISTAL_SEGMENTS, SEGMENTS, Anatomy, joint_axes, segment_poses
 from meshes.apparatus import build_apparatus_mesh
+from .cache import Recent
 from .config import REGIONS, FemConfig
 from .contact import Capsule, bone_capsules, contact_terms
 from .forms import assemble_svk, lame
@@ -91,13 +92,11 @@ def _mesh_and_basis(anatomy: Anatomy, cfg: FemConfig):
         basis = Basis(skmesh, ElementVector(ElementHex1()), intorder=2)  # 2x2x2 Gauss: exact enough, 8x cheaper than the default
         if np.any(basis.mapping.detDF(basis.X) <= 0):
             raise ValueError("apparatus mesh has inverted hexahedra")
-        while len(_MESHES) >= _MESHES_KEPT:
-            _MESHES.pop(next(iter(_MESHES)))
-        _MESHES[key] = kept = (mesh, basis)
+        kept = _MESHES.put(key, (mesh, basis))
     return kept
 
 
-_MESHES: dict = {}   # (anatomy, geometry, mesh settings, thicknesses) -> (mesh, basis)
+_MESHES = Recent(4)   # (anatomy, geometry, mesh settings, thicknesses) -> (mesh, basis)
 
 
 def build_fe_model(anatomy: Anatomy, cfg: FemConfig) -> FEModel:
@@ -201,17 +200,13 @@ def _pattern(model: FEModel):
         K = K.tocsr()
         if not K.has_sorted_indices:
             K = K.sorted_indices()  # a copy: never sort the solid kernel's cached arrays in place
-        out = (K.indptr, K.indices, _block_slots(K, model.dofs))
-        while len(_PATTERNS_OF_MESH) >= _MESHES_KEPT:
-            _PATTERNS_OF_MESH.pop(next(iter(_PATTERNS_OF_MESH)))
-        _PATTERNS_OF_MESH[topology] = out
+        out = _PATTERNS_OF_MESH.put(topology, (K.indptr, K.indices, _block_slots(K, model.dofs)))
     _PATTERNS[id(model)] = (weakref.ref(model), out)
     return out
 
 
 _PATTERNS: dict = {}  # id(model) -> (weak reference, pattern): FEModel is not hashable
-_PATTERNS_OF_MESH: dict = {}  # hash of the elements and dofs -> pattern (the oldest dropped beyond _MESHES_KEPT)
-_MESHES_KEPT = 4
+_PATTERNS_OF_MESH = Recent(4)  # hash of the elements and dofs -> pattern
 
 
 def _svk_energy(model: FEModel, u: np.ndarray) -> float:

@@ -57,6 +57,7 @@ import numpy as np
 
 from cosim.core.anatomy import joint_axes, segment_poses
 
+from .cache import Recent
 from .contact import axis_offset
 from .model import FEModel, Potential, potential, potential_energy, tendon_load_vector
 from .linear import OrderedSolver
@@ -159,13 +160,11 @@ def _skin(model: FEModel, posture: dict) -> tuple[np.ndarray, np.ndarray]:
     skin = (Rs[inverse], ts[inverse])
     for a in skin:
         a.setflags(write=False)
-    while len(_SKINS) >= 16:
-        _SKINS.pop(next(iter(_SKINS)))
-    _SKINS[key] = (weakref.ref(model.mesh), skin)
+    _SKINS.put(key, (weakref.ref(model.mesh), skin))
     return skin
 
 
-_SKINS: dict = {}   # (mesh id, anatomy, blend, joint angles) -> (weak reference to the mesh, skin)
+_SKINS = Recent(16)   # (mesh id, anatomy, blend, joint angles) -> (weak reference to the mesh, skin)
 
 
 def _pull(model: FEModel, u: np.ndarray, skin) -> np.ndarray:
