@@ -71,6 +71,24 @@ def _fingerprint(A: sp.csc_matrix) -> str:
                         + np.ascontiguousarray(A.indices).tobytes()).hexdigest()
 
 
+def _ordering(A: sp.csc_matrix) -> tuple | None:
+    """SuperLU's fill-reducing ordering of ``A``'s pattern (one factorisation), as (permutation,
+    map of A's data into the permuted matrix, the permuted pattern); None if A is singular.
+
+    The factorisation itself is not used: every solve factorises the permuted matrix in natural
+    order, so a solution does not depend on whether the process saw the pattern before (a
+    resumed sweep gives the values of an uninterrupted one, bit for bit).
+    """
+    lu = factorise(A)
+    if lu is None:
+        return None
+    perm = np.argsort(lu.perm_c)       # A Pc = A[:, perm]; SymmetricMode permutes rows alike
+    tagged = sp.csc_matrix((np.arange(1, A.nnz + 1, dtype=float), A.indices, A.indptr), shape=A.shape)
+    tagged = tagged[perm][:, perm].tocsc()
+    tagged.sort_indices()
+    return perm, tagged.data.astype(np.int64) - 1, (tagged.indices, tagged.indptr)
+
+
 #: fill-reducing orderings by pattern, shared by the solvers of a process (one per posture
 #: solve: a sweep's cases on one mesh compute it once)
 _ORDERINGS = Recent(4)
@@ -101,25 +119,6 @@ class OrderedSolver:
     def __init__(self) -> None:
         self.factorisations = 0
         self._key = None
-
-    def _prepare(self, A: sp.csc_matrix) -> bool:
-        """Order ``A``'s pattern (one SuperLU factorisation) and keep the ordering; False: singular.
-
-        The factorisation itself is not used: every solve factorises the permuted matrix in
-        natural order, so a solution does not depend on whether this process saw the pattern
-        before (a resumed sweep gives the values of an uninterrupted one, bit for bit).
-        """
-        lu = factorise(A)
-        if lu is None:
-            self._key = None
-            return False
-        perm = np.argsort(lu.perm_c)       # A Pc = A[:, perm]; SymmetricMode permutes rows alike
-        tagged = sp.csc_matrix((np.arange(1, A.nnz + 1, dtype=float), A.indices, A.indptr), shape=A.shape)
-        tagged = tagged[perm][:, perm].tocsc()
-        tagged.sort_indices()
-        self._keep(A, (perm, tagged.data.astype(np.int64) - 1, (tagged.indices, tagged.indptr)))
-        _ORDERINGS.put(_fingerprint(A), (self._perm, self._map, self._pattern))
-        return True
 
     def _keep(self, A: sp.csc_matrix, ordering: tuple) -> None:
         self._key = (A.indptr, A.indices)   # the caller's arrays: later matrices often share them
@@ -154,11 +153,15 @@ class OrderedSolver:
                     and A.indices.shape == self._key[1].shape and np.array_equal(A.indptr, self._key[0])
                     and np.array_equal(A.indices, self._key[1]))
         if not same:
-            known = _ORDERINGS.get(_fingerprint(A))   # the pattern of another solver's matrices (same mesh)
-            if known is not None:
-                self._keep(A, known)
-            elif not self._prepare(A):
-                return None
+            key = _fingerprint(A)
+            ordering = _ORDERINGS.get(key)   # the pattern of another solver's matrices (same mesh)
+            if ordering is None:
+                ordering = _ordering(A)
+                if ordering is None:
+                    self._key = None
+                    return None
+                _ORDERINGS.put(key, ordering)
+            self._keep(A, ordering)
         B = sp.csc_matrix((A.data[self._map], *self._pattern), shape=A.shape)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -28,7 +28,6 @@ solid's CSR data); :func:`potential_energy` gives Pi alone, for line searches.
 """
 from __future__ import annotations
 
-import hashlib
 import weakref
 from dataclasses import dataclass
 
@@ -184,29 +183,24 @@ def _block_slots(tangent: sp.csr_matrix, dofs: np.ndarray) -> np.ndarray:
 
 
 def _pattern(model: FEModel):
-    """(indptr, indices, block slots) of the tangent, computed once per mesh.
+    """(indptr, indices, block slots) of the tangent, computed once per basis.
 
-    The pattern depends on the elements and their dofs alone, so the models of a sweep over
-    moduli or springs (one model per case) share it.
+    The pattern depends on the elements and their dofs alone; the models of one geometry share
+    their basis (:func:`_mesh_and_basis`), so a sweep over moduli or springs assembles it once.
     """
-    cached = _PATTERNS.get(id(model))
-    if cached is not None and cached[0]() is model:
-        return cached[1]
-    topology = hashlib.sha1(np.ascontiguousarray(model.mesh.hexes).tobytes()
-                            + np.ascontiguousarray(model.dofs).tobytes()).hexdigest()
-    out = _PATTERNS_OF_MESH.get(topology)
-    if out is None:
-        _, _, K = assemble_svk(model.basis, np.zeros(model.ndofs), model.lam, model.mu)
-        K = K.tocsr()
-        if not K.has_sorted_indices:
-            K = K.sorted_indices()  # a copy: never sort the solid kernel's cached arrays in place
-        out = _PATTERNS_OF_MESH.put(topology, (K.indptr, K.indices, _block_slots(K, model.dofs)))
-    _PATTERNS[id(model)] = (weakref.ref(model), out)
+    kept = _PATTERNS.get(id(model.basis))
+    if kept is not None and kept[0]() is model.basis:
+        return kept[1]
+    _, _, K = assemble_svk(model.basis, np.zeros(model.ndofs), model.lam, model.mu)
+    K = K.tocsr()
+    if not K.has_sorted_indices:
+        K = K.sorted_indices()  # a copy: never sort the solid kernel's cached arrays in place
+    out = (K.indptr, K.indices, _block_slots(K, model.dofs))
+    _PATTERNS.put(id(model.basis), (weakref.ref(model.basis), out))
     return out
 
 
-_PATTERNS: dict = {}  # id(model) -> (weak reference, pattern): FEModel is not hashable
-_PATTERNS_OF_MESH = Recent(4)  # hash of the elements and dofs -> pattern
+_PATTERNS = Recent(8)  # id(basis) -> (weak reference to the basis, pattern): a Basis is not hashable
 
 
 def _svk_energy(model: FEModel, u: np.ndarray) -> float:

@@ -293,7 +293,7 @@ def kinematic_guess(model: FEModel, posture: dict) -> np.ndarray:
 
 def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: FESolution,
           describe, solver: OrderedSolver | None = None,
-          end_guess: np.ndarray | None = None, initial_shift: float | None = None) -> tuple[np.ndarray, bool, str]:
+          end_guess: np.ndarray | None = None, initial_shift: float = 0.0) -> tuple[np.ndarray, bool, str]:
     """Take ``state_at(fraction) -> (posture, load)`` from fraction 0 to 1 adaptively.
 
     Predictor (co-rotational secant): every accepted state is pulled back into
@@ -307,8 +307,7 @@ def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: 
     :func:`kinematic_guess`. With a fixed posture (the force ramp) it is the
     ordinary secant. ``end_guess`` (deviations, as the history's) is one more
     candidate for the step to the full fraction: a neighbour's solution there.
-    ``initial_shift``: the Levenberg shift of the posture steps (default
-    ``solver.initial_shift``; the force steps start unshifted).
+    ``initial_shift``: the Levenberg shift each step's Newton solve starts with.
     """
     cfg = model.config.solver
     done, delta, cuts, failures = 0.0, 1.0 / steps, 0, 0
@@ -345,8 +344,7 @@ def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: 
                           atol=atol, max_iter=cfg.max_iterations,
                           energy=lambda x: potential_energy(model, x, posture, load),
                           damp_short_steps=cfg.damp_short_steps,
-                          initial_shift=(cfg.initial_shift if initial_shift is None else initial_shift)
-                          if phase == "posture" else 0.0,
+                          initial_shift=initial_shift,
                           damping=cfg.damping, linear_solver=solver,
                           stall_iterations=cfg.stall_iterations,
                           retract=_retraction(model, posture) if cfg.retract_steps else None)
@@ -400,9 +398,10 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     force ramp runs (the path from rest is the same, so is the result). ``warm``: a
     neighbour's solution at this posture (:func:`warm_guess`, e.g. another modulus; it
     replaces ``u0``): the posture ramp goes to it in one step (halved if Newton fails
-    from there; the step starts with ``solver.warm_initial_shift``), and the step of the force ramp to the full load starts from its loaded
-    state when that has the lower energy; the equilibrium reached is the one next to the
-    neighbour's, to solver tolerance.
+    from there; Newton starts with ``solver.warm_initial_shift``), and the step of the force
+    ramp to the full load starts from its loaded state when that has the lower energy; the
+    equilibrium reached is the one next to the neighbour's, to solver tolerance. The force
+    steps start unshifted.
     """
     shape = model.mesh.points.shape
     if warm is not None and any(a is not None and a.shape != shape for a in (warm.unloaded, warm.loaded)):
@@ -422,12 +421,13 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     out = FESolution(posture=dict(posture), tendon_forces=dict(tendon_forces), u_unloaded=u,
                      u_loaded=u, converged=False, message="")
     at = lambda f: {j: f * a for j, a in posture.items()}  # noqa: E731
-    steps = 1 if warm is not None else model.config.solver.rotation_steps
+    cfg = model.config.solver
+    steps = 1 if warm is not None else cfg.rotation_steps
     log.info("solving posture %s under %s (%d dofs)", _degrees(posture),
              ", ".join(f"{k} {v:.3g} N" for k, v in tendon_forces.items()) or "no tendon force", model.ndofs)
     u, ok, msg = _ramp(model, u, lambda f: (at(f), zero), "posture", steps,
                        out, lambda f: "posture " + _degrees(at(f)), solver,
-                       initial_shift=model.config.solver.warm_initial_shift if warm is not None else None)
+                       initial_shift=cfg.warm_initial_shift if warm is not None else cfg.initial_shift)
     out.u_unloaded = u
     if not ok:
         out.message = msg

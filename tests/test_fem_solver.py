@@ -220,7 +220,6 @@ def test_models_of_one_mesh_share_the_tangent_pattern_and_its_ordering(monkeypat
     shared = solve_posture(stiffer, MILD, {"EDC": 5.0})
     assert calls == {"order": 0, "pattern": 0}
     fem.linear._ORDERINGS.clear()
-    fem.model._PATTERNS_OF_MESH.clear()
     fem.model._PATTERNS.clear()
     own = solve_posture(stiffer, MILD, {"EDC": 5.0})
     assert calls["order"] == 1 and calls["pattern"] == 1
