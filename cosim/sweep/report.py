@@ -2,8 +2,8 @@
 
 Findings (Jadelis et al. 2023, sections 3.1-3.2): slip-strain ranges per posture across the
 modulus levels; the ranges of the load-induced TS : CS slip force ratio per posture (the
-trade against Lee et al. 2008's ratio, about 1.7); the largest fingertip-force magnitude and direction changes
-with modulus per muscle; the effect of each adhesion configuration relative to
+trade against Lee et al. 2008's ratio, about 1.7); the largest fingertip-force magnitude and
+direction changes with modulus per muscle; the effect of each adhesion configuration relative to
 the reference one (all adhesions); and each axis's influence (tornado).
 Result keys are read by dotted path (``report:`` in the spec), so any study
 type whose records carry those keys is reported.
