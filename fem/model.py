@@ -154,7 +154,7 @@ class Potential:
 
     energy: float
     residual: np.ndarray
-    tangent: sp.csr_matrix
+    tangent: sp.csr_matrix | None    # None when asked for the forces only
     springs: object
     contact: object
     parts: dict
@@ -233,14 +233,15 @@ def potential_energy(model: FEModel, u: np.ndarray, posture: dict, load: np.ndar
     return total
 
 
-def potential(model: FEModel, u: np.ndarray, posture: dict, load: np.ndarray) -> Potential:
+def potential(model: FEModel, u: np.ndarray, posture: dict, load: np.ndarray, tangent: bool = True) -> Potential:
     """Total potential, residual dPi/du and tangent at displacement ``u`` [m], joint angles
-    ``posture`` [rad] and dead load vector ``load`` [N]."""
+    ``posture`` [rad] and dead load vector ``load`` [N]; ``tangent=False``: no tangent (None), for
+    outputs that need the forces only."""
     indptr, indices, slots = _pattern(model)
     poses = segment_poses(model.anatomy, posture)
-    w_el, r, K = assemble_ans(model.basis, u, model.lam, model.mu, fibre=model.fibre)
-    K = K.tocsr()
-    if K.indices is not indices:  # the kernel's cached pattern arrays: nothing to check
+    w_el, r, K = assemble_ans(model.basis, u, model.lam, model.mu, fibre=model.fibre, tangent=tangent)
+    K = K.tocsr() if tangent else None
+    if tangent and K.indices is not indices:  # the kernel's cached pattern arrays: nothing to check
         if not K.has_sorted_indices:
             K = K.sorted_indices()
         if K.indices.size != indices.size or not np.array_equal(K.indptr, indptr) \
@@ -271,13 +272,15 @@ def potential(model: FEModel, u: np.ndarray, posture: dict, load: np.ndarray) ->
         block_values.append(np.broadcast_to(k * P, (len(nodes), 3, 3)))
     energy += w_guide
     r = r - load
-    data = K.data + np.bincount(np.concatenate([b.ravel() for b in block_slots]),
-                                weights=np.concatenate([np.ravel(v) for v in block_values]),
-                                minlength=K.data.size)
-    tangent = sp.csr_matrix((data, indices, indptr), shape=K.shape)
+    total = None
+    if tangent:
+        data = K.data + np.bincount(np.concatenate([b.ravel() for b in block_slots]),
+                                    weights=np.concatenate([np.ravel(v) for v in block_values]),
+                                    minlength=K.data.size)
+        total = sp.csr_matrix((data, indices, indptr), shape=K.shape)
     parts = {"strain": w_el, "springs": st.energy, "contact": ct.energy if ct else 0.0,
              "tendon_guides": w_guide, "load": -float(load @ u)}
-    return Potential(energy=energy, residual=r, tangent=tangent, springs=st, contact=ct, parts=parts)
+    return Potential(energy=energy, residual=r, tangent=total, springs=st, contact=ct, parts=parts)
 
 
 def joint_moments(model: FEModel, pot: Potential, u: np.ndarray, posture: dict) -> dict[str, float]:

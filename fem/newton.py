@@ -176,6 +176,8 @@ def minimize(energy_residual_tangent: EnergyResidualTangent, x0: np.ndarray, *, 
         Optional ``x -> float``, the same value as the first output of
         ``energy_residual_tangent``: evaluates line-search trials without the
         residual and tangent (those are then evaluated once, at the accepted point).
+        The full step after a full unshifted one, nearly always accepted, is
+        evaluated whole instead (its residual and tangent are the next iteration's).
     max_step
         Largest component of a step (the step is scaled down to it).
     damp_short_steps
@@ -222,6 +224,7 @@ def _line_search(energy_residual_tangent, x0, *, atol, max_iter, max_backtracks,
     scale = float(np.mean(np.abs(K.diagonal()))) or 1.0
     shift = float(initial_shift)
     trial_energy = energy if energy is not None else (lambda z: energy_residual_tangent(z)[0])
+    last_alpha = 1.0
     for it in range(1, int(max_iter) + 1):
         if not np.isfinite(rnorm):
             report.message = f"non-finite residual at iteration {it - 1}"
@@ -247,6 +250,9 @@ def _line_search(energy_residual_tangent, x0, *, atol, max_iter, max_backtracks,
                 continue
             alpha = min(1.0, max_step / max(float(np.max(np.abs(dx))), 1e-300))
             alpha0, full = alpha, None
+            # after a full unshifted step the next full step is nearly always accepted: its trial
+            # is evaluated with the residual and tangent, which the next iteration needs anyway
+            eager = energy is not None and shift == 0.0 and last_alpha == 1.0
             # Below round-off the energy cannot rank the trials (its predicted decrease
             # -slope is under ~1e-11 |E|): then the merit is the residual norm.
             blind = abs(slope) <= 1e-11 * abs(e0)
@@ -261,10 +267,15 @@ def _line_search(energy_residual_tangent, x0, *, atol, max_iter, max_backtracks,
                         break
                     alpha *= 0.5
                     continue
-                e_t = trial_energy(retract(x, alpha * dx))
+                if eager and alpha == alpha0:  # a pure Newton step is usually taken: evaluate it whole
+                    full = energy_residual_tangent(retract(x, alpha * dx))
+                    e_t = full[0]
+                else:
+                    full, e_t = None, trial_energy(retract(x, alpha * dx))
                 if np.isfinite(e_t) and e_t <= e0 + 1e-4 * alpha * slope:
                     accepted = True
                     break
+                full = None
                 if np.isfinite(e_t):  # minimiser of the parabola through E(0), E'(0), E(alpha)
                     curv = e_t - e0 - slope * alpha
                     a_new = -slope * alpha * alpha / (2.0 * curv) if curv > 0 else 0.5 * alpha
@@ -278,8 +289,8 @@ def _line_search(energy_residual_tangent, x0, *, atol, max_iter, max_backtracks,
         if not accepted:
             report.message = f"no descent step found at iteration {it} (shift {shift:.1e})"
             break
-        x = retract(x, alpha * dx)
-        if full is not None:  # the energy-blind search evaluated the accepted point already
+        x, last_alpha = retract(x, alpha * dx), alpha
+        if full is not None and blind:  # the energy-blind search evaluated the accepted point already
             e_full, r, K = full
             e0 = e_full
             rnorm = float(np.linalg.norm(r))
@@ -289,7 +300,7 @@ def _line_search(energy_residual_tangent, x0, *, atol, max_iter, max_backtracks,
             e_prev = e0
             if damp_short_steps and alpha == 1.0:  # decrease predicted by the quadratic model of Pi
                 predicted = -(slope + 0.5 * float(dx @ (K @ dx)))
-            e_full, r, K = energy_residual_tangent(x)
+            e_full, r, K = full if full is not None else energy_residual_tangent(x)
             e0 = e_full if np.isfinite(e_full) else e_t
             rnorm = float(np.linalg.norm(r))
             if damp_short_steps and alpha == 1.0 and predicted > 0 and (e_prev - e0) < 0.25 * predicted:

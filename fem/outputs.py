@@ -133,7 +133,7 @@ def region_strains(model: FEModel, u: np.ndarray) -> dict[str, dict[str, float]]
 def state_report(model: FEModel, u: np.ndarray, posture: dict, tendon_forces: dict) -> dict:
     """Joint moments, spring-group forces, contact resultants and penetration of one state."""
     load = tendon_load_vector(model, tendon_forces)
-    pot = potential(model, u, posture, load)
+    pot = potential(model, u, posture, load, tangent=False)
     moments = joint_moments(model, pot, u, posture)
     s = model.springs
     groups = {}

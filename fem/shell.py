@@ -330,19 +330,21 @@ def _b_matrix(sh: _Shell, g: np.ndarray) -> np.ndarray:
     return np.matmul(sh.Bsel[None], gv).reshape(nel, nqp, 6, -1)
 
 
-def _element_forces_and_stiffness(sh: _Shell, g: np.ndarray, S: np.ndarray, C: np.ndarray,
-                                  chunk: int = _CHUNK) -> tuple[np.ndarray, np.ndarray]:
+def _element_forces_and_stiffness(sh: _Shell, g: np.ndarray, S: np.ndarray, C: np.ndarray | None,
+                                  chunk: int = _CHUNK) -> tuple[np.ndarray, np.ndarray | None]:
     """Element forces (nel, 3 nb) = sum_q dx B^T S and material stiffness (nel, nb, 3, nb, 3) =
-    sum_q dx B^T C B, ``chunk`` elements at a time (so that B and C B stay in cache: twice as fast
-    as whole-mesh arrays, the same numbers)."""
+    sum_q dx B^T C B (None when ``C`` is None), ``chunk`` elements at a time (so that B and C B
+    stay in cache: twice as fast as whole-mesh arrays, the same numbers)."""
     nel, nb = sh.X.shape[:2]
-    re, Ke = np.empty((nel, 3 * nb)), np.empty((nel, nb, 3, nb, 3))
+    re = np.empty((nel, 3 * nb))
+    Ke = None if C is None else np.empty((nel, nb, 3, nb, 3))
     for a in range(0, nel, chunk):
         b = min(a + chunk, nel)
         B = _b_matrix(sh, g[:, a:b])                                       # (n, nqp, 6, 3 nb)
         Bw = (B * sh.dx[a:b, :, None, None]).reshape(b - a, -1, 3 * nb).transpose(0, 2, 1)  # (n, 3 nb, nqp 6)
         re[a:b] = np.matmul(Bw, S[a:b].reshape(b - a, -1, 1))[..., 0]
-        Ke[a:b] = np.matmul(Bw, np.matmul(C[a:b], B).reshape(b - a, -1, 3 * nb)).reshape(b - a, nb, 3, nb, 3)
+        if Ke is not None:
+            Ke[a:b] = np.matmul(Bw, np.matmul(C[a:b], B).reshape(b - a, -1, 3 * nb)).reshape(b - a, nb, 3, nb, 3)
     return re, Ke
 
 
@@ -353,28 +355,33 @@ def _geometric(sh: _Shell, S: np.ndarray) -> np.ndarray:
     return _blocked((S * sh.dx[..., None]).reshape(nel, -1), sh.P).reshape(nel, nb, nb)
 
 
-def assemble_ans(basis, u: np.ndarray, lam_e, mu_e, ans: bool = True, fibre: FibreLaw | None = None):
+def assemble_ans(basis, u: np.ndarray, lam_e, mu_e, ans: bool = True, fibre: FibreLaw | None = None,
+                 tangent: bool = True):
     """Energy [J], residual [N] and consistent tangent [N/m] (CSR, the pattern of
-    :func:`fem.forms.assemble_svk`) of the ANS solid shell; ``ans=False`` gives plain SVK;
-    ``fibre``: the toe region and prestrain of :class:`FibreLaw` (module docstring)."""
+    :func:`fem.forms.assemble_svk`; None with ``tangent=False``, a third of the cost) of the ANS
+    solid shell; ``ans=False`` gives plain SVK; ``fibre``: the toe region and prestrain of
+    :class:`FibreLaw` (module docstring)."""
     k = _kernel(basis)
     sh, toe = _law(basis, ans, fibre)
     nel, nb = sh.X.shape[:2]
     lam, mu = _per_element(lam_e, nel, "lam_e"), _per_element(mu_e, nel, "mu_e")
     g, e = _strains(sh, u, k.edofs)
     S = _stress(sh, e, lam, mu)
-    C = lam[:, None, None, None] * sh.C[0] + mu[:, None, None, None] * sh.C[1]
+    C = lam[:, None, None, None] * sh.C[0] + mu[:, None, None, None] * sh.C[1] if tangent else None
     energy = float(0.5 * np.sum(sh.dx * np.sum(e * S, axis=-1)))
     if toe is not None:
         D, dD, d2D = toe_correction(np.sum(toe.A * e[toe.sel], axis=-1), toe.e0, toe.Y)
         energy += float(np.sum(sh.dx[toe.sel] * D))
         S[toe.sel] += dD[..., None] * toe.A
-        C[toe.sel] += d2D[..., None, None] * toe.A[..., :, None] * toe.A[..., None, :]
+        if tangent:
+            C[toe.sel] += d2D[..., None, None] * toe.A[..., :, None] * toe.A[..., None, :]
     re, Ke = _element_forces_and_stiffness(sh, g, S, C)
+    residual = np.bincount(k.edofs.ravel(), weights=re.ravel(), minlength=k.ndofs)
+    if not tangent:
+        return energy, residual, None
     Kg = _geometric(sh, S)
     for i in range(3):                                             # the same for each displacement component
         Ke[:, :, i, :, i] += Kg
-    residual = np.bincount(k.edofs.ravel(), weights=re.ravel(), minlength=k.ndofs)
     data = np.bincount(k.csr_slot, weights=Ke.ravel(), minlength=k.csr_indices.size)
     tangent = sp.csr_matrix((data, k.csr_indices, k.csr_indptr), shape=(k.ndofs, k.ndofs))
     return energy, residual, tangent

@@ -139,6 +139,31 @@ def test_minimize_stops_when_the_residual_stalls():
     assert not rep.stalled and rep.iterations == 30 and "max iterations" in rep.message
 
 
+def test_pure_newton_steps_are_evaluated_whole_and_a_rejected_one_is_searched_on_the_energy():
+    """After a full unshifted step the next full step's trial is the evaluation with residual and
+    tangent, so the energy alone is not asked for; a trial that fails the Armijo test falls back
+    to the energy-only line search; the iterates are those of the search without the cheap energy."""
+    calls = {"full": 0, "energy": 0}
+
+    def energy(x):                       # sum sqrt(1 + x^2): Newton's step from 1.5 overshoots to -3.4
+        return float(np.sum(np.sqrt(1.0 + x * x)))
+
+    def full(x):
+        calls["full"] += 1
+        return energy(x), x / np.sqrt(1.0 + x * x), sp.diags((1.0 + x * x) ** -1.5).tocsr()
+
+    def cheap(x):
+        calls["energy"] += 1
+        return energy(x)
+
+    rep = minimize(full, np.array([1.5, 0.5]), atol=1e-12, energy=cheap)
+    assert rep.converged and np.abs(rep.x).max() < 1e-12
+    assert 1 <= calls["energy"] < rep.iterations         # the overshoot was searched on the energy
+    assert calls["full"] == rep.iterations + 2           # the start, each iterate, the rejected trial
+    ref = minimize(full, np.array([1.5, 0.5]), atol=1e-12)
+    assert np.array_equal(ref.x, rep.x) and ref.residual_norms == rep.residual_norms
+
+
 # ---------------------------------------------------------------------------
 # fem.solve: progress log and fail fast on the reported cases (coarse mesh)
 # ---------------------------------------------------------------------------

@@ -386,3 +386,35 @@ def test_a_warm_start_across_postures_offers_the_nearest_solved_posture_within_i
     solved(held, {"mcp": r(30), "pip": r(45), "dip": 0.0}, 1.0)
     assert held._nearest_posture("mesh", {"mcp": r(25), "pip": r(45), "dip": 0.0}) == []
     assert held._nearest_posture("mesh", {"mcp": r(30), "pip": r(40), "dip": 0.0})[0].guess.unloaded[0, 0] == 1.0
+
+
+def test_a_warm_start_extrapolates_along_its_chain_and_falls_back_to_the_nearest_solution(monkeypatch):
+    """A state linear in the log factor is predicted exactly from the two levels before the target
+    on its line; with no level behind the nearest on a line through the target (or one too far
+    behind) the nearest solution comes unchanged; the loaded state is extrapolated like the unloaded."""
+    import numpy as np
+    import cosim.sweep.warm as warm
+    from fem.solve import WarmGuess
+
+    def state(point):
+        x = math.log(point.get("a", 1.0)) + 3 * math.log(point.get("b", 1.0))
+        return np.full((2, 3), 1.0 + 2.0 * x)
+
+    monkeypatch.setattr(warm, "_fingerprint", lambda model: "mesh")
+    ws = warm.WarmStart()
+    key = ("mesh", warm._posture_key({"pip": 0.5}))
+    for point in ({}, {"a": 0.9}, {"b": 0.9}):
+        ws._add(key, warm._Entry(point, frozenset({"EDC"}), WarmGuess(state(point), 2 * state(point)), None))
+
+    def guess(point):
+        ws.at(point)
+        return ws.guess(None, {"pip": 0.5}, {"EDC": 1.0})
+
+    g = guess({"a": 0.8})                        # 1 and 0.9 on a's line
+    assert g.unloaded == pytest.approx(state({"a": 0.8}), abs=1e-12)
+    assert g.loaded == pytest.approx(2 * state({"a": 0.8}), abs=1e-12)
+    assert guess({"a": 1.1}).unloaded == pytest.approx(state({"a": 1.1}), abs=1e-12)   # 0.9 behind 1
+    assert guess({"b": 0.8}).unloaded == pytest.approx(state({"b": 0.8}), abs=1e-12)   # b's line
+    g = guess({"a": 0.9, "b": 0.9})              # no level behind on a line through the target
+    assert any(np.array_equal(g.unloaded, state(p)) for p in ({"a": 0.9}, {"b": 0.9}))
+    assert np.array_equal(guess({"a": 0.5}).unloaded, state({"a": 0.9}))   # 1 is too near to reach 0.5

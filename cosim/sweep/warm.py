@@ -5,8 +5,9 @@ from worker to worker with the case records. It keeps the solutions of the
 chain (one per case and tendons: the latest of a coupling loop) as
 :class:`fem.solve.WarmGuess` (node deviations from the bones' rigid motion) by
 mesh and posture; a new solve at that posture starts from the solution whose
-sweep point (axis factors) is nearest to its own, so a chain that branches from
-the nominal case continues the nominal equilibrium level by level. The loaded
+sweep point (axis factors) is nearest to its own, extrapolated along the chain's
+line when the level before it lies on that line (:func:`_secant`), so a chain that
+branches from the nominal case continues the nominal equilibrium level by level. The loaded
 state is offered only for the same tendons (the force ramp of another muscle
 would start from the wrong side).
 
@@ -51,6 +52,48 @@ def _posture_key(posture: Mapping[str, float]) -> tuple:
     return tuple(sorted((j, round(float(a), 9)) for j, a in posture.items()))
 
 
+def _log_point(point: Mapping[str, Any], keys) -> np.ndarray | None:
+    """log factors of ``point`` over ``keys`` (missing: nominal, 1), None if a level is not a positive number."""
+    out = []
+    for k in keys:
+        x = point.get(k, 1.0)
+        if not isinstance(x, (int, float)) or isinstance(x, bool) or x <= 0:
+            return None
+        out.append(np.log(x))
+    return np.array(out)
+
+
+def _secant(entries: list[_Entry], target: Mapping[str, Any], state) -> np.ndarray:
+    """``state`` of the entry nearest to ``target``, extrapolated linearly to ``target`` from the
+    nearest entry behind it on the line through both (a chain walking outward from nominal:
+    levels 1 and 0.9 predict 0.8); the nearest entry's state when there is none.
+
+    Why: the secant starts Newton nearer the equilibrium than the neighbour's state does, on
+    the branch the chain follows (a quadratic predictor from three levels saved nothing more).
+    """
+    nearest = min(entries, key=lambda e: distance(e.point, target))
+    keys = sorted({*target, *nearest.point})
+    t, p1 = _log_point(target, keys), _log_point(nearest.point, keys)
+    if t is None or p1 is None or not np.any(t != p1):
+        return state(nearest)
+    ahead = t - p1
+    h = float(np.linalg.norm(ahead))
+    behind, gap = None, np.inf
+    for e in entries:
+        p0 = None if e is nearest or set(e.point) - set(keys) else _log_point(e.point, keys)
+        if p0 is None:
+            continue
+        back = p1 - p0
+        g = float(np.linalg.norm(back))
+        # behind the nearest entry on the line to the target, at most two steps back
+        if 0.5 * h <= g <= 2.0 * h and abs(float(ahead @ back) - h * g) <= 1e-9 * h * g and g < gap:
+            behind, gap = e, g
+    if behind is None:
+        return state(nearest)
+    s1 = state(nearest)
+    return s1 + (s1 - state(behind)) * (h / gap)
+
+
 class WarmStart:
     """Solutions of the chain so far, by posture; answers :meth:`guess` for the next solve.
 
@@ -89,10 +132,10 @@ class WarmStart:
         if not entries:
             return None
         tendons = _tendons(tendon_forces)
-        nearest = lambda es: min(es, key=lambda e: distance(e.point, self._point))  # noqa: E731
         same = [e for e in entries if e.tendons == tendons and e.guess.loaded is not None]
         self.used += 1
-        return WarmGuess(nearest(entries).guess.unloaded, nearest(same).guess.loaded if same else None)
+        unloaded = _secant(entries, self._point, lambda e: e.guess.unloaded)
+        return WarmGuess(unloaded, _secant(same, self._point, lambda e: e.guess.loaded) if same else None)
 
     def _nearest_posture(self, mesh: str, posture: Mapping[str, float]) -> list[_Entry]:
         def gap(key: tuple) -> float:
