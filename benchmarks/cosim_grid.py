@@ -34,6 +34,7 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 sys.path.insert(0, ROOT)
 
 import cosim  # noqa: E402
+from cosim.pool import keep_freed_memory  # noqa: E402
 from cosim.studies import STUDIES, RunOptions  # noqa: E402
 from cosim.sweep.warm import WarmStart  # noqa: E402
 
@@ -78,6 +79,7 @@ def main() -> None:
                         help="the neighbouring model, KEY=VALUE (default: lateral bands +10 %%)")
     parser.add_argument("--cases", type=int, default=None, help="only the first N cases")
     args = parser.parse_args()
+    keep_freed_memory()   # as the command line runs
     base = cosim.load_config(GRID)
     if args.set.endswith("="):
         args.set += repr(1.1 * base.fem.regions["lateral_bands"].modulus / 1e6)

@@ -21,6 +21,7 @@ import time
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 import cosim  # noqa: E402
+from cosim.pool import keep_freed_memory  # noqa: E402
 
 REFERENCE_S = 4 * 15 * 60.0
 
@@ -31,6 +32,7 @@ def main(argv=None) -> int:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--repeat", type=int, default=1)
     args = parser.parse_args(argv)
+    keep_freed_memory()   # as the command line runs
     overrides = ["study.write_fields=false", *args.set]
     best = None
     for k in range(args.repeat):

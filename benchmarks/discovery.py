@@ -83,6 +83,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import cosim  # noqa: E402
+from cosim.pool import keep_freed_memory  # noqa: E402
 from cosim.discovery.evaluate import Evaluator  # noqa: E402
 
 import _discovery_data as dd  # noqa: E402
@@ -559,6 +560,7 @@ def check_settings(out: str, settings: dict, resume: bool) -> None:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    keep_freed_memory()   # as the command line runs
     logging.basicConfig(level=logging.WARNING, format="  [%(name)s] %(message)s")
     out = os.path.abspath(args.out)
     ctx, datasets, settings = prepare(args, out)

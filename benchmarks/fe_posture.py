@@ -31,6 +31,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 import cosim  # noqa: E402
+from cosim.pool import keep_freed_memory  # noqa: E402
 from fem.linear import OrderedSolver, factorise  # noqa: E402
 from fem.model import build_fe_model, potential, tendon_load_vector  # noqa: E402
 from fem.outputs import slip_strains  # noqa: E402
@@ -98,6 +99,7 @@ def main(argv=None) -> int:
     parser.add_argument("--postures", default="", help="1-based indices, comma separated (default all)")
     parser.add_argument("--only", choices=("ours", "previous"), help="run one of the two settings")
     args = parser.parse_args(argv)
+    keep_freed_memory()   # as the command line runs
     variants = {"ours": list(args.set), "previous": list(args.set) + list(PREVIOUS)}
     if args.only:
         variants = {args.only: variants[args.only]}

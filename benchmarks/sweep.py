@@ -26,6 +26,7 @@ import yaml
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 sys.path.insert(0, ROOT)
 
+from cosim.pool import keep_freed_memory  # noqa: E402
 from cosim.sweep import run_sweep  # noqa: E402
 
 STRAIN = os.path.abspath(os.path.join(ROOT, "configs", "validate_strain.yaml"))
@@ -65,6 +66,7 @@ def main() -> None:
     parser.add_argument("--workers", default="1,2")
     parser.add_argument("--no-warm", action="store_true")
     args = parser.parse_args()
+    keep_freed_memory()   # as the command line runs
     postures = [int(p) for p in args.postures.split(",")]
     workers = [int(w) for w in args.workers.split(",")]
     with tempfile.TemporaryDirectory() as folder:

@@ -11,6 +11,7 @@ import sys
 from typing import Callable
 
 from .core.errors import ConfigError, ConfigProblem, CosimError
+from .pool import keep_freed_memory
 
 __all__ = ["main", "build_parser"]
 
@@ -306,6 +307,7 @@ def _problem_line(p: ConfigProblem) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    keep_freed_memory()   # the FE solves' large temporaries are reused instead of faulted in again
     # the terminal shows what -v asks; the root logger passes INFO on for OUT/run.log
     level = [logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)]
     root = logging.getLogger()

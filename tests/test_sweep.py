@@ -418,3 +418,22 @@ def test_a_warm_start_extrapolates_along_its_chain_and_falls_back_to_the_nearest
     g = guess({"a": 0.9, "b": 0.9})              # no level behind on a line through the target
     assert any(np.array_equal(g.unloaded, state(p)) for p in ({"a": 0.9}, {"b": 0.9}))
     assert np.array_equal(guess({"a": 0.5}).unloaded, state({"a": 0.9}))   # 1 is too near to reach 0.5
+
+
+def test_workers_start_with_one_blas_thread_and_malloc_keeping_freed_memory(monkeypatch):
+    """The pool's children inherit the settings through the environment (a user's own value
+    wins, and the parent's environment is restored); in this process mallopt sets them where
+    the C library is glibc."""
+    import ctypes.util
+    import os
+    from cosim.pool import _ALLOCATOR, keep_freed_memory, single_threaded_children
+
+    monkeypatch.setenv("MALLOC_TOP_PAD_", "4096")
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    with single_threaded_children():
+        assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
+        assert os.environ["MALLOC_TRIM_THRESHOLD_"] == str(dict((e, v) for e, _, v in _ALLOCATOR)["MALLOC_TRIM_THRESHOLD_"])
+        assert os.environ["MALLOC_TOP_PAD_"] == "4096"
+    assert "MALLOC_TRIM_THRESHOLD_" not in os.environ and os.environ["MALLOC_TOP_PAD_"] == "4096"
+    glibc = ctypes.util.find_library("c") is not None and hasattr(ctypes.CDLL(ctypes.util.find_library("c")), "mallopt")
+    assert keep_freed_memory() is glibc
