@@ -293,7 +293,7 @@ def kinematic_guess(model: FEModel, posture: dict) -> np.ndarray:
 
 def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: FESolution,
           describe, solver: OrderedSolver | None = None,
-          end_guess: np.ndarray | None = None, initial_shift: float = 0.0) -> tuple[np.ndarray, bool, str]:
+          end_guesses: tuple = (), initial_shift: float = 0.0) -> tuple[np.ndarray, bool, str]:
     """Take ``state_at(fraction) -> (posture, load)`` from fraction 0 to 1 adaptively.
 
     Predictor (co-rotational secant): every accepted state is pulled back into
@@ -305,8 +305,8 @@ def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: 
     the bones, the bands stretching) are extrapolated. With one state only
     (the first step) the deviations are carried unchanged: from rest that is
     :func:`kinematic_guess`. With a fixed posture (the force ramp) it is the
-    ordinary secant. ``end_guess`` (deviations, as the history's) is one more
-    candidate for the step to the full fraction: a neighbour's solution there.
+    ordinary secant. ``end_guesses`` (deviations, as the history's) are more
+    candidates for the step to the full fraction (a neighbour's solution there).
     ``initial_shift``: the Levenberg shift each step's Newton solve starts with.
     """
     cfg = model.config.solver
@@ -325,8 +325,8 @@ def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: 
         if len(history) >= 2 and history[-1][0] > history[-2][0]:
             (f0, d0), (f1, d1) = history[-2], history[-1]
             candidates.append(d1 + (d1 - d0) * (target - f1) / (f1 - f0))
-        if end_guess is not None and target == 1.0:
-            candidates.append(end_guess)
+        if target == 1.0:
+            candidates.extend(end_guesses)
         guesses = [_push(model, d, skin) for d in candidates]
         if cfg.project_predictor:
             guesses = [_project_out(model, g, posture) for g in guesses]
@@ -399,7 +399,9 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     neighbour's solution at this posture (:func:`warm_guess`, e.g. another modulus; it
     replaces ``u0``): the posture ramp goes to it in one step (halved if Newton fails
     from there; Newton starts with ``solver.warm_initial_shift``), and the step of the force
-    ramp to the full load starts from its loaded state when that has the lower energy; the
+    ramp to the full load starts from the lowest-energy of: this posture's unloaded state, the
+    neighbour's loaded state, and the unloaded state plus the neighbour's load-induced
+    deviations (which fit a neighbouring posture where its loaded state does not); the
     equilibrium reached is the one next to the neighbour's, to solver tolerance. The force
     steps start unshifted.
     """
@@ -407,11 +409,12 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     if warm is not None and any(a is not None and a.shape != shape for a in (warm.unloaded, warm.loaded)):
         raise ValueError("the warm guess is of another mesh")
     loaded_guess = warm.loaded if warm is not None else None
+    increment = warm.loaded - warm.unloaded if warm is not None and warm.loaded is not None else None
     if unloaded is not None:
         if unloaded.posture != dict(posture) or unloaded.u_unloaded is None:
             raise ValueError("the reused unloaded state is of another posture")
         return _force_ramp(model, dict(posture), tendon_forces, np.array(unloaded.u_unloaded, float),
-                           OrderedSolver(), reused=True, end_guess=loaded_guess)
+                           OrderedSolver(), reused=True, end_guess=loaded_guess, increment=increment)
     if warm is not None:  # a deviation at rest is a displacement (the frames are the identity there)
         u0 = np.zeros(model.ndofs)
         u0[model.dofs] = warm.unloaded
@@ -432,7 +435,8 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     if not ok:
         out.message = msg
         return out
-    return _force_ramp(model, posture, tendon_forces, u, solver, out=out, end_guess=loaded_guess)
+    return _force_ramp(model, posture, tendon_forces, u, solver, out=out, end_guess=loaded_guess,
+                       increment=increment)
 
 
 def _degrees(posture: dict) -> str:
@@ -441,8 +445,10 @@ def _degrees(posture: dict) -> str:
 
 def _force_ramp(model: FEModel, posture: dict, tendon_forces: dict, u: np.ndarray, solver,
                 out: FESolution | None = None, reused: bool = False,
-                end_guess: np.ndarray | None = None) -> FESolution:
-    """The tendon-force ramp from the unloaded state ``u`` at ``posture``."""
+                end_guess: np.ndarray | None = None, increment: np.ndarray | None = None) -> FESolution:
+    """The tendon-force ramp from the unloaded state ``u`` at ``posture``; its step to the full load
+    also tries ``end_guess`` and ``u``'s deviations plus ``increment`` (a neighbour's load-induced
+    deviations), the one of lowest energy first."""
     if out is None:
         out = FESolution(posture=dict(posture), tendon_forces=dict(tendon_forces), u_unloaded=u,
                          u_loaded=u, converged=False, message="")
@@ -453,7 +459,9 @@ def _force_ramp(model: FEModel, posture: dict, tendon_forces: dict, u: np.ndarra
         u, ok, msg = _ramp(model, u, lambda f: (posture, f * full_load), "force",
                            model.config.solver.force_steps, out,
                            lambda f: f"posture {_degrees(posture)}, {100 * f:.0f} % of {forces}", solver,
-                           end_guess)
+                           tuple(g for g in (end_guess, None if increment is None else
+                                             _pull(model, u, _skin(model, posture)) + increment)
+                                 if g is not None))
     out.u_loaded = u
     out.converged = ok
     out.message = (msg or "converged") + (" (posture ramp reused)" if reused else "")

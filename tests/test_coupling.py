@@ -230,6 +230,27 @@ def test_warm_guess_from_a_neighbouring_modulus_reaches_the_cold_equilibrium_in_
     assert np.max(np.abs(warm.u_loaded - damped.u_loaded)) < 1e-7
 
 
+def test_a_warm_guess_from_a_neighbouring_posture_carries_its_load_increment():
+    """Across postures (a free movement's FE solves) the neighbour's loaded state does not fit the new
+    posture; its load-induced deviations added to this posture's unloaded state do: the force step
+    starts from them (lowest energy) and reaches the same loaded state as without a warm guess."""
+    from fem.model import build_fe_model
+    from fem.solve import WarmGuess, solve_posture, warm_guess
+    cfg = cosim.load_config(os.path.join(CONFIGS, "cosim_free_extension.yaml"), ["fem.mesh.size_mm=3"])
+    model = build_fe_model(cfg.anatomy, cfg.fem)
+    forces = {"EDC": 1.21, "FPI": 0.288, "LUM": 0.244}
+    a = {"mcp": np.radians(30), "pip": np.radians(45), "dip": np.radians(30)}
+    b = {"mcp": np.radians(31.1), "pip": np.radians(39.9), "dip": np.radians(27.9)}
+    guess = warm_guess(model, solve_posture(model, a, forces))
+    cold = solve_posture(model, b, forces)
+    warm = solve_posture(model, b, forces, warm=guess)
+    unloaded_only = solve_posture(model, b, forces, warm=WarmGuess(guess.unloaded))
+    assert cold.converged and warm.converged and unloaded_only.converged
+    assert warm.steps[-1].iterations < unloaded_only.steps[-1].iterations
+    assert np.max(np.abs(warm.u_loaded - unloaded_only.u_loaded)) < 1e-7     # metres
+    assert np.max(np.abs(warm.u_loaded - cold.u_loaded)) < 1e-6
+
+
 def test_surrogate_answers_near_samples_solves_far_ones_and_is_exact_on_a_plane():
     from types import SimpleNamespace
     from cosim.coupling.surrogate import SurrogateApparatus
