@@ -114,6 +114,9 @@ def main(argv=None) -> int:
           f"{list(summaries.values())[1] / list(summaries.values())[0]:.2f}x in summary.json")
     shared = sorted(set(ours) & set(theirs))
     print(f"{len(shared)} numbers compared ({len(set(ours) ^ set(theirs))} only on one side)")
+    if not shared:
+        print("  nothing to compare: a sweep's case ids hold its config hash, which differs when the"
+              " revisions' configs or schema do")
     worst: dict[str, tuple[float, str]] = {}
     for key in shared:
         d = abs(ours[key] - theirs[key])

@@ -8,7 +8,7 @@ import ctypes.util
 import multiprocessing
 import os
 from contextlib import contextmanager
-from typing import Iterator
+from typing import Callable, Iterator
 
 __all__ = ["process_pool", "single_threaded_children", "keep_freed_memory"]
 
@@ -17,25 +17,35 @@ __all__ = ["process_pool", "single_threaded_children", "keep_freed_memory"]
 _THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 #: glibc malloc: arrays up to 1 GiB from the heap, and freed memory kept (up to 1 GiB free at its
-#: top, 256 MiB of padding) instead of returned to the kernel. Why: each FE Newton iteration
-#: allocates and frees some tens of MB (element stiffness, sparse LU factors); returned and
-#: faulted in again every time, the zeroed pages cost as much system time as a sixth of the
-#: solve's own CPU. (environment variable, mallopt parameter, value)
+#: top, 256 MiB of padding) instead of returned to the kernel: a process keeps the memory of its
+#: peak. Why: each FE Newton iteration allocates and frees some tens of MB (element stiffness,
+#: sparse LU factors); returned and faulted in again every time, the zeroed pages cost as much
+#: system time as a sixth of the solve's own CPU. (environment variable, mallopt parameter, value)
 _ALLOCATOR = (("MALLOC_MMAP_THRESHOLD_", -3, 1 << 30), ("MALLOC_TRIM_THRESHOLD_", -1, 1 << 30),
               ("MALLOC_TOP_PAD_", -2, 1 << 28))
+_MMAP_THRESHOLD_CAP = 1 << 25   # glibc before 2.35 refuses an mmap threshold above 32 MiB
 
 
-def keep_freed_memory() -> bool:
-    """Set this process's malloc to keep freed memory for reuse (:data:`_ALLOCATOR`); False where
-    the C library has no ``mallopt`` (not glibc: nothing changes). The results do not depend on it."""
-    name = ctypes.util.find_library("c")
-    try:
-        mallopt = ctypes.CDLL(name).mallopt if name else None
-    except (OSError, AttributeError):
-        mallopt = None
+def keep_freed_memory(mallopt: Callable[[int, int], int] | None = None) -> bool:
+    """Set this process's malloc to keep freed memory for reuse (:data:`_ALLOCATOR`), each parameter
+    on its own (an mmap threshold refused at 1 GiB is set at 32 MiB); True if all were set, False
+    where some were refused or the C library has no ``mallopt`` (not glibc: nothing changes). The
+    results do not depend on it. ``mallopt``: the C function, found in the C library by default."""
+    if mallopt is None:
+        name = ctypes.util.find_library("c")
+        try:
+            mallopt = ctypes.CDLL(name).mallopt if name else None
+        except (OSError, AttributeError):
+            mallopt = None
     if mallopt is None:
         return False
-    return all(mallopt(param, value) == 1 for _, param, value in _ALLOCATOR)
+    ok = True
+    for env, param, value in _ALLOCATOR:
+        set_ = mallopt(param, value) == 1
+        if not set_ and env == "MALLOC_MMAP_THRESHOLD_":
+            set_ = mallopt(param, min(value, _MMAP_THRESHOLD_CAP)) == 1
+        ok = ok and set_
+    return ok
 
 
 @contextmanager

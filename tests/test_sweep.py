@@ -422,9 +422,8 @@ def test_a_warm_start_extrapolates_along_its_chain_and_falls_back_to_the_nearest
 
 def test_workers_start_with_one_blas_thread_and_malloc_keeping_freed_memory(monkeypatch):
     """The pool's children inherit the settings through the environment (a user's own value
-    wins, and the parent's environment is restored); in this process mallopt sets them where
-    the C library is glibc."""
-    import ctypes.util
+    wins, and the parent's environment is restored); in this process each mallopt parameter is
+    set on its own, an mmap threshold refused at 1 GiB (glibc before 2.35) at 32 MiB."""
     import os
     from cosim.pool import _ALLOCATOR, keep_freed_memory, single_threaded_children
 
@@ -435,5 +434,13 @@ def test_workers_start_with_one_blas_thread_and_malloc_keeping_freed_memory(monk
         assert os.environ["MALLOC_TRIM_THRESHOLD_"] == str(dict((e, v) for e, _, v in _ALLOCATOR)["MALLOC_TRIM_THRESHOLD_"])
         assert os.environ["MALLOC_TOP_PAD_"] == "4096"
     assert "MALLOC_TRIM_THRESHOLD_" not in os.environ and os.environ["MALLOC_TOP_PAD_"] == "4096"
-    glibc = ctypes.util.find_library("c") is not None and hasattr(ctypes.CDLL(ctypes.util.find_library("c")), "mallopt")
-    assert keep_freed_memory() is glibc
+
+    calls = []
+
+    def old_glibc(param, value):             # refuses an mmap threshold above 32 MiB
+        calls.append((param, value))
+        return 0 if param == -3 and value > 1 << 25 else 1
+
+    assert keep_freed_memory(old_glibc)
+    assert calls == [(-3, 1 << 30), (-3, 1 << 25), (-1, 1 << 30), (-2, 1 << 28)]
+    assert not keep_freed_memory(lambda param, value: 0 if param == -1 else 1)   # one refused: said so
