@@ -379,13 +379,42 @@ def test_a_warm_start_across_postures_offers_the_nearest_solved_posture_within_i
     solved(ws, {"mcp": r(30), "pip": r(45), "dip": 0.0}, 1.0)
     solved(ws, {"mcp": r(20), "pip": r(40), "dip": 0.0}, 2.0)
     near = ws._nearest_posture("mesh", {"mcp": r(24), "pip": r(41), "dip": 0.0})
-    assert near[0].guess.unloaded[0, 0] == 2.0
-    assert ws._nearest_posture("mesh", {"mcp": r(45), "pip": r(45), "dip": 0.0}) == []
-    assert ws._nearest_posture("other mesh", {"mcp": r(24), "pip": r(41), "dip": 0.0}) == []
+    assert ws._entries[near][0].guess.unloaded[0, 0] == 2.0
+    assert ws._nearest_posture("mesh", {"mcp": r(45), "pip": r(45), "dip": 0.0}) is None
+    assert ws._nearest_posture("other mesh", {"mcp": r(24), "pip": r(41), "dip": 0.0}) is None
     held = WarmStart(across_postures=r(10), same_joints=("mcp",))
     solved(held, {"mcp": r(30), "pip": r(45), "dip": 0.0}, 1.0)
-    assert held._nearest_posture("mesh", {"mcp": r(25), "pip": r(45), "dip": 0.0}) == []
-    assert held._nearest_posture("mesh", {"mcp": r(30), "pip": r(40), "dip": 0.0})[0].guess.unloaded[0, 0] == 1.0
+    assert held._nearest_posture("mesh", {"mcp": r(25), "pip": r(45), "dip": 0.0}) is None
+    near = held._nearest_posture("mesh", {"mcp": r(30), "pip": r(40), "dip": 0.0})
+    assert held._entries[near][0].guess.unloaded[0, 0] == 1.0
+
+
+def test_a_warm_start_across_postures_extrapolates_along_the_path_of_the_movement(monkeypatch):
+    """A new posture on the line through the last two solved ones gets their unloaded deviations
+    extrapolated (exact for a state linear in the angles), the loaded state moved with them (its
+    load increment kept); a posture off that line gets the nearest posture's states unchanged."""
+    import numpy as np
+    import cosim.sweep.warm as warm
+    from fem.solve import WarmGuess
+
+    monkeypatch.setattr(warm, "_fingerprint", lambda model: "mesh")
+    r = np.radians
+
+    def state(p):
+        return np.full((2, 3), 3.0 * p["mcp"] - 2.0 * p["pip"])
+
+    ws = warm.WarmStart(across_postures=r(10))
+    path = [{"mcp": r(30), "pip": r(45)}, {"mcp": r(28), "pip": r(42)}]
+    for p in path:
+        ws._add(("mesh", warm._posture_key(p)),
+                warm._Entry({}, frozenset({"EDC"}), WarmGuess(state(p), state(p) + 5.0), None))
+    ahead = {"mcp": r(26.5), "pip": r(39.75)}              # on the line, 0.75 of the last step on
+    g = ws.guess(None, ahead, {"EDC": 1.0})
+    assert g.unloaded == pytest.approx(state(ahead), abs=1e-12)
+    assert g.loaded - g.unloaded == pytest.approx(np.full((2, 3), 5.0), abs=1e-12)
+    aside = {"mcp": r(30), "pip": r(39)}                   # nearest is the second, but off the line
+    g = ws.guess(None, aside, {"EDC": 1.0})
+    assert np.array_equal(g.unloaded, state(path[1])) and np.array_equal(g.loaded, state(path[1]) + 5.0)
 
 
 def test_a_warm_start_extrapolates_along_its_chain_and_falls_back_to_the_nearest_solution(monkeypatch):

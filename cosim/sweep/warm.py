@@ -127,25 +127,60 @@ class WarmStart:
             return None
         mesh = _fingerprint(model)
         entries = self._entries.get((mesh, _posture_key(posture)), [])[::-1]
+        carried = None
         if not entries and self.across_postures > 0:
-            entries = self._nearest_posture(mesh, posture)
+            carried = self._nearest_posture(mesh, posture)
+            entries = self._entries[carried][::-1] if carried is not None else []
         if not entries:
             return None
         tendons = _tendons(tendon_forces)
         same = [e for e in entries if e.tendons == tendons and e.guess.loaded is not None]
         self.used += 1
         unloaded = _secant(entries, self._point, lambda e: e.guess.unloaded)
-        return WarmGuess(unloaded, _secant(same, self._point, lambda e: e.guess.loaded) if same else None)
+        loaded = _secant(same, self._point, lambda e: e.guess.loaded) if same else None
+        if carried is not None:   # the loaded state moves with the unloaded one (its load increment kept)
+            moved = self._along_postures(mesh, posture, carried, unloaded)
+            unloaded, loaded = moved, None if loaded is None else loaded + (moved - unloaded)
+        return WarmGuess(unloaded, loaded)
 
-    def _nearest_posture(self, mesh: str, posture: Mapping[str, float]) -> list[_Entry]:
-        def gap(key: tuple) -> float:
-            other = dict(key[1])
-            if any(abs(float(posture.get(j, 0.0)) - other.get(j, 0.0)) > 1e-9 for j in self.same_joints):
-                return np.inf
-            return max(abs(float(posture.get(j, 0.0)) - other.get(j, 0.0)) for j in {*posture, *other})
-        near = [(gap(k), i, k) for i, k in enumerate(self._entries) if k[0] == mesh]
+    def _reachable(self, posture: Mapping[str, float], key: tuple) -> float:
+        """Largest joint-angle difference between ``posture`` and a solved posture key (inf when a
+        ``same_joints`` angle differs)."""
+        other = dict(key[1])
+        if any(abs(float(posture.get(j, 0.0)) - other.get(j, 0.0)) > 1e-9 for j in self.same_joints):
+            return np.inf
+        return max(abs(float(posture.get(j, 0.0)) - other.get(j, 0.0)) for j in {*posture, *other})
+
+    def _nearest_posture(self, mesh: str, posture: Mapping[str, float]) -> tuple | None:
+        """The key of the nearest posture solved before within ``across_postures``, or None."""
+        near = [(self._reachable(posture, k), i, k) for i, k in enumerate(self._entries) if k[0] == mesh]
         best = min((n for n in near if n[0] <= self.across_postures), default=None)
-        return self._entries[best[2]][::-1] if best is not None else []
+        return best[2] if best is not None else None
+
+    def _along_postures(self, mesh: str, posture: Mapping[str, float], nearest: tuple,
+                        state: np.ndarray) -> np.ndarray:
+        """``state`` (the unloaded deviations carried from the solved posture ``nearest``)
+        extrapolated to ``posture`` from a posture solved before it on nearly the same line (the
+        path of a movement), at most twice as far back as the step ahead; unchanged if none.
+        The unloaded state depends on the posture alone, so any sweep point's solution will do."""
+        joints = sorted({*posture, *dict(nearest[1])})
+        at = lambda key: np.array([dict(key[1]).get(j, 0.0) for j in joints])  # noqa: E731
+        q1 = at(nearest)
+        ahead = np.array([float(posture.get(j, 0.0)) for j in joints]) - q1
+        h = float(np.linalg.norm(ahead))
+        best, best_gap = None, np.inf
+        for key in self._entries:
+            if key[0] != mesh or key == nearest or self._reachable(posture, key) > 2 * self.across_postures:
+                continue
+            back = q1 - at(key)
+            g = float(np.linalg.norm(back))
+            if 0.5 * h <= g <= 2.0 * h and float(ahead @ back) >= 0.95 * h * g and g < best_gap:
+                best, best_gap = key, g
+        if best is None:
+            return state
+        behind = _secant(self._entries[best][::-1], self._point, lambda e: e.guess.unloaded)
+        back = q1 - at(best)
+        return state + (state - behind) * (float(ahead @ back) / (best_gap * best_gap))
 
     def solved(self, model, sol) -> None:
         """Keep a converged solution (one per case, point and tendons: the latest of a coupling loop)."""
