@@ -415,6 +415,9 @@ def test_a_warm_start_across_postures_extrapolates_along_the_path_of_the_movemen
     aside = {"mcp": r(30), "pip": r(39)}                   # nearest is the second, but off the line
     g = ws.guess(None, aside, {"EDC": 1.0})
     assert np.array_equal(g.unloaded, state(path[1])) and np.array_equal(g.loaded, state(path[1]) + 5.0)
+    short = warm.WarmStart(across_postures=r(3))           # the first posture is 5.25 deg from the target
+    short._entries = ws._entries
+    assert np.array_equal(short.guess(None, ahead, {"EDC": 1.0}).unloaded, state(path[1]))
 
 
 def test_a_warm_start_extrapolates_along_its_chain_and_falls_back_to_the_nearest_solution(monkeypatch):

@@ -161,7 +161,9 @@ class WarmStart:
                         state: np.ndarray) -> np.ndarray:
         """``state`` (the unloaded deviations carried from the solved posture ``nearest``)
         extrapolated to ``posture`` from a posture solved before it on nearly the same line (the
-        path of a movement), at most twice as far back as the step ahead; unchanged if none.
+        path of a movement), at most twice as far back as the step ahead and itself within
+        ``across_postures`` of ``posture`` (a coarse grid's postures are not extrapolated across
+        its spacing); unchanged if none.
         The unloaded state depends on the posture alone, so any sweep point's solution will do."""
         joints = sorted({*posture, *dict(nearest[1])})
         at = lambda key: np.array([dict(key[1]).get(j, 0.0) for j in joints])  # noqa: E731
@@ -170,7 +172,7 @@ class WarmStart:
         h = float(np.linalg.norm(ahead))
         best, best_gap = None, np.inf
         for key in self._entries:
-            if key[0] != mesh or key == nearest or self._reachable(posture, key) > 2 * self.across_postures:
+            if key[0] != mesh or key == nearest or self._reachable(posture, key) > self.across_postures:
                 continue
             back = q1 - at(key)
             g = float(np.linalg.norm(back))
