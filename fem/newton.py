@@ -176,8 +176,9 @@ def minimize(energy_residual_tangent: EnergyResidualTangent, x0: np.ndarray, *, 
         Optional ``x -> float``, the same value as the first output of
         ``energy_residual_tangent``: evaluates line-search trials without the
         residual and tangent (those are then evaluated once, at the accepted point).
-        The full step after a full unshifted one, nearly always accepted, is
-        evaluated whole instead (its residual and tangent are the next iteration's).
+        An unshifted full step that follows a full step (or starts the solve), nearly
+        always accepted, is evaluated whole instead (its residual and tangent are the
+        next iteration's).
     max_step
         Largest component of a step (the step is scaled down to it).
     damp_short_steps
@@ -250,8 +251,8 @@ def _line_search(energy_residual_tangent, x0, *, atol, max_iter, max_backtracks,
                 continue
             alpha = min(1.0, max_step / max(float(np.max(np.abs(dx))), 1e-300))
             alpha0, full = alpha, None
-            # after a full unshifted step the next full step is nearly always accepted: its trial
-            # is evaluated with the residual and tangent, which the next iteration needs anyway
+            # an unshifted full step after a full step (or first) is nearly always accepted: its
+            # trial is evaluated with the residual and tangent, which the next iteration needs
             eager = energy is not None and shift == 0.0 and last_alpha == 1.0
             # Below round-off the energy cannot rank the trials (its predicted decrease
             # -slope is under ~1e-11 |E|): then the merit is the residual norm.
@@ -271,7 +272,7 @@ def _line_search(energy_residual_tangent, x0, *, atol, max_iter, max_backtracks,
                     full = energy_residual_tangent(retract(x, alpha * dx))
                     e_t = full[0]
                 else:
-                    full, e_t = None, trial_energy(retract(x, alpha * dx))
+                    e_t = trial_energy(retract(x, alpha * dx))
                 if np.isfinite(e_t) and e_t <= e0 + 1e-4 * alpha * slope:
                     accepted = True
                     break

@@ -383,5 +383,4 @@ def assemble_ans(basis, u: np.ndarray, lam_e, mu_e, ans: bool = True, fibre: Fib
     for i in range(3):                                             # the same for each displacement component
         Ke[:, :, i, :, i] += Kg
     data = np.bincount(k.csr_slot, weights=Ke.ravel(), minlength=k.csr_indices.size)
-    tangent = sp.csr_matrix((data, k.csr_indices, k.csr_indptr), shape=(k.ndofs, k.ndofs))
-    return energy, residual, tangent
+    return energy, residual, sp.csr_matrix((data, k.csr_indices, k.csr_indptr), shape=(k.ndofs, k.ndofs))

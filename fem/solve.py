@@ -408,13 +408,11 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     shape = model.mesh.points.shape
     if warm is not None and any(a is not None and a.shape != shape for a in (warm.unloaded, warm.loaded)):
         raise ValueError("the warm guess is of another mesh")
-    loaded_guess = warm.loaded if warm is not None else None
-    increment = warm.loaded - warm.unloaded if warm is not None and warm.loaded is not None else None
     if unloaded is not None:
         if unloaded.posture != dict(posture) or unloaded.u_unloaded is None:
             raise ValueError("the reused unloaded state is of another posture")
         return _force_ramp(model, dict(posture), tendon_forces, np.array(unloaded.u_unloaded, float),
-                           OrderedSolver(), reused=True, end_guess=loaded_guess, increment=increment)
+                           OrderedSolver(), reused=True, warm=warm)
     if warm is not None:  # a deviation at rest is a displacement (the frames are the identity there)
         u0 = np.zeros(model.ndofs)
         u0[model.dofs] = warm.unloaded
@@ -435,20 +433,35 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
     if not ok:
         out.message = msg
         return out
-    return _force_ramp(model, posture, tendon_forces, u, solver, out=out, end_guess=loaded_guess,
-                       increment=increment)
+    return _force_ramp(model, posture, tendon_forces, u, solver, out=out, warm=warm)
 
 
 def _degrees(posture: dict) -> str:
     return ", ".join(f"{j} {np.degrees(a):.1f}" for j, a in posture.items()) + " deg"
 
 
+def _loaded_guesses(model: FEModel, posture: dict, u: np.ndarray, warm: WarmGuess | None) -> tuple:
+    """Deviations to start the full load from, besides the force ramp's own: the neighbour's loaded
+    state, and this unloaded state plus the neighbour's load increment when the two unloaded states
+    differ (across postures the neighbour's loaded state does not fit; at its own posture, as in a
+    coupling loop, the sum would be the neighbour's loaded state again)."""
+    if warm is None or warm.loaded is None:
+        return ()
+    here = _pull(model, u, _skin(model, posture))
+    if np.max(np.abs(here - warm.unloaded)) <= _SAME_STATE_M:
+        return (warm.loaded,)
+    return warm.loaded, here + (warm.loaded - warm.unloaded)
+
+
+_SAME_STATE_M = 1e-9   # [m] node deviations closer than this are one state for a predictor
+
+
 def _force_ramp(model: FEModel, posture: dict, tendon_forces: dict, u: np.ndarray, solver,
                 out: FESolution | None = None, reused: bool = False,
-                end_guess: np.ndarray | None = None, increment: np.ndarray | None = None) -> FESolution:
+                warm: WarmGuess | None = None) -> FESolution:
     """The tendon-force ramp from the unloaded state ``u`` at ``posture``; its step to the full load
-    also tries ``end_guess`` and ``u``'s deviations plus ``increment`` (a neighbour's load-induced
-    deviations), the one of lowest energy first."""
+    also tries the neighbour's loaded state of ``warm`` and, where ``u`` is not the neighbour's
+    unloaded state, ``u``'s deviations plus the neighbour's load-induced ones (lowest energy first)."""
     if out is None:
         out = FESolution(posture=dict(posture), tendon_forces=dict(tendon_forces), u_unloaded=u,
                          u_loaded=u, converged=False, message="")
@@ -459,9 +472,7 @@ def _force_ramp(model: FEModel, posture: dict, tendon_forces: dict, u: np.ndarra
         u, ok, msg = _ramp(model, u, lambda f: (posture, f * full_load), "force",
                            model.config.solver.force_steps, out,
                            lambda f: f"posture {_degrees(posture)}, {100 * f:.0f} % of {forces}", solver,
-                           tuple(g for g in (end_guess, None if increment is None else
-                                             _pull(model, u, _skin(model, posture)) + increment)
-                                 if g is not None))
+                           _loaded_guesses(model, posture, u, warm))
     out.u_loaded = u
     out.converged = ok
     out.message = (msg or "converged") + (" (posture ramp reused)" if reused else "")

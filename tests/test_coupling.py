@@ -249,6 +249,12 @@ def test_a_warm_guess_from_a_neighbouring_posture_carries_its_load_increment():
     assert warm.steps[-1].iterations < unloaded_only.steps[-1].iterations
     assert np.max(np.abs(warm.u_loaded - unloaded_only.u_loaded)) < 1e-7     # metres
     assert np.max(np.abs(warm.u_loaded - cold.u_loaded)) < 1e-6
+    # at the neighbour's own unloaded state (a coupling loop's next solve) the sum is its loaded
+    # state again: not offered twice
+    from fem.solve import _loaded_guesses
+    assert len(_loaded_guesses(model, b, warm.u_unloaded, guess)) == 2
+    same = warm_guess(model, warm)
+    assert len(_loaded_guesses(model, b, warm.u_unloaded, same)) == 1
 
 
 def test_surrogate_answers_near_samples_solves_far_ones_and_is_exact_on_a_plane():

@@ -63,6 +63,22 @@ def _log_point(point: Mapping[str, Any], keys) -> np.ndarray | None:
     return np.array(out)
 
 
+def _extrapolation(ahead: np.ndarray, backs: list[np.ndarray], min_cos: float) -> tuple[int, float] | None:
+    """(index, factor) of the nearest step ``backs[i]`` (from an earlier state to the nearest one)
+    that lies on the line of ``ahead`` (from the nearest state to the target, the cosine of the two
+    at least ``min_cos``) and is 0.5-2 times as long; the state at the target is then
+    ``s1 + factor (s1 - s_i)``. None if there is no such step."""
+    h = float(np.linalg.norm(ahead))
+    best, best_gap = None, np.inf
+    for i, back in enumerate(backs):
+        g = float(np.linalg.norm(back))
+        if 0.5 * h <= g <= 2.0 * h and float(ahead @ back) >= min_cos * h * g and g < best_gap:
+            best, best_gap = i, g
+    if best is None:
+        return None
+    return best, float(ahead @ backs[best]) / (best_gap * best_gap)
+
+
 def _secant(entries: list[_Entry], target: Mapping[str, Any], state) -> np.ndarray:
     """``state`` of the entry nearest to ``target``, extrapolated linearly to ``target`` from the
     nearest entry behind it on the line through both (a chain walking outward from nominal:
@@ -76,22 +92,13 @@ def _secant(entries: list[_Entry], target: Mapping[str, Any], state) -> np.ndarr
     t, p1 = _log_point(target, keys), _log_point(nearest.point, keys)
     if t is None or p1 is None or not np.any(t != p1):
         return state(nearest)
-    ahead = t - p1
-    h = float(np.linalg.norm(ahead))
-    behind, gap = None, np.inf
-    for e in entries:
-        p0 = None if e is nearest or set(e.point) - set(keys) else _log_point(e.point, keys)
-        if p0 is None:
-            continue
-        back = p1 - p0
-        g = float(np.linalg.norm(back))
-        # behind the nearest entry on the line to the target, at most two steps back
-        if 0.5 * h <= g <= 2.0 * h and abs(float(ahead @ back) - h * g) <= 1e-9 * h * g and g < gap:
-            behind, gap = e, g
-    if behind is None:
+    earlier = [(e, p) for e in entries if e is not nearest and not set(e.point) - set(keys)
+               for p in [_log_point(e.point, keys)] if p is not None]
+    found = _extrapolation(t - p1, [p1 - p for _, p in earlier], 1.0 - 1e-9)   # on the line itself
+    if found is None:
         return state(nearest)
     s1 = state(nearest)
-    return s1 + (s1 - state(behind)) * (h / gap)
+    return s1 + (s1 - state(earlier[found[0]][0])) * found[1]
 
 
 class WarmStart:
@@ -163,26 +170,19 @@ class WarmStart:
         extrapolated to ``posture`` from a posture solved before it on nearly the same line (the
         path of a movement), at most twice as far back as the step ahead and itself within
         ``across_postures`` of ``posture`` (a coarse grid's postures are not extrapolated across
-        its spacing); unchanged if none.
-        The unloaded state depends on the posture alone, so any sweep point's solution will do."""
+        its spacing); unchanged if none. At each posture the solution of the sweep point nearest
+        to this one is used, as for the nearest posture."""
         joints = sorted({*posture, *dict(nearest[1])})
         at = lambda key: np.array([dict(key[1]).get(j, 0.0) for j in joints])  # noqa: E731
         q1 = at(nearest)
-        ahead = np.array([float(posture.get(j, 0.0)) for j in joints]) - q1
-        h = float(np.linalg.norm(ahead))
-        best, best_gap = None, np.inf
-        for key in self._entries:
-            if key[0] != mesh or key == nearest or self._reachable(posture, key) > self.across_postures:
-                continue
-            back = q1 - at(key)
-            g = float(np.linalg.norm(back))
-            if 0.5 * h <= g <= 2.0 * h and float(ahead @ back) >= 0.95 * h * g and g < best_gap:
-                best, best_gap = key, g
-        if best is None:
+        earlier = [k for k in self._entries if k[0] == mesh and k != nearest
+                   and self._reachable(posture, k) <= self.across_postures]
+        found = _extrapolation(np.array([float(posture.get(j, 0.0)) for j in joints]) - q1,
+                               [q1 - at(k) for k in earlier], 0.95)
+        if found is None:
             return state
-        behind = _secant(self._entries[best][::-1], self._point, lambda e: e.guess.unloaded)
-        back = q1 - at(best)
-        return state + (state - behind) * (float(ahead @ back) / (best_gap * best_gap))
+        behind = _secant(self._entries[earlier[found[0]]][::-1], self._point, lambda e: e.guess.unloaded)
+        return state + (state - behind) * found[1]
 
     def solved(self, model, sol) -> None:
         """Keep a converged solution (one per case, point and tendons: the latest of a coupling loop)."""
