@@ -191,7 +191,7 @@ def _project_out(model: FEModel, u: np.ndarray, posture: dict) -> np.ndarray:
     applied to the node's whole column through the thickness, so the elements
     keep their shape. An extrapolated state can put nodes a few tenths of a
     millimetre inside a bone, where the penalty (5e7 N/m per node) makes forces
-    of 10 N and a tangent that sends the first Newton step far off.
+    of 10 N and a tangent that sends the first Newton step far off. ``u`` itself when no node is inside.
     """
     if not model.config.contact.enabled:
         return u
@@ -209,8 +209,10 @@ def _project_out(model: FEModel, u: np.ndarray, posture: dict) -> np.ndarray:
         hit = (g > 0) & (d > 1e-12)
         if np.any(hit):
             shift[hit] += (g[hit] / d[hit])[:, None] * (rel[hit] @ R.T)
-    out = u.copy()
     moved = np.flatnonzero(np.any(shift != 0.0, axis=1))
+    if moved.size == 0:
+        return u
+    out = u.copy()
     for k in range(columns.shape[1]):
         out[model.dofs[columns[moved, k]]] += shift[moved]
     return out
@@ -328,8 +330,9 @@ def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: 
         if target == 1.0:
             candidates.extend(end_guesses)
         guesses = [_push(model, d, skin) for d in candidates]
-        if cfg.project_predictor:
-            guesses = [_project_out(model, g, posture) for g in guesses]
+        if cfg.project_predictor:  # a neighbour's equilibrium has nodes inside the penalty's reach: keep it too
+            projected = [_project_out(model, g, posture) for g in guesses]
+            guesses = projected + [g for g, p in zip(guesses, projected) if p is not g]
         if len(guesses) > 1:  # the carried and the extrapolated state: start from the lower energy
             energies = [potential_energy(model, g, posture, load) for g in guesses]
             guess = guesses[int(np.nanargmin(energies))]

@@ -228,6 +228,14 @@ def test_warm_guess_from_a_neighbouring_modulus_reaches_the_cold_equilibrium_in_
                            warm=warm_guess(m0, neighbour))
     assert damped.converged and warm.steps[0].iterations < damped.steps[0].iterations
     assert np.max(np.abs(warm.u_loaded - damped.u_loaded)) < 1e-7
+    # a solution offered to its own model and posture (a posture repeated in a sweep) is already the
+    # equilibrium: no Newton iteration, although its contact nodes sit inside the penalty's reach, which
+    # the predictors' projection onto the bone surfaces would undo (the lower energy is taken)
+    from fem.solve import _project_out
+    assert _project_out(m0, neighbour.u_loaded, posture) is not neighbour.u_loaded
+    again = solve_posture(m0, posture, forces, warm=warm_guess(m0, neighbour))
+    assert again.converged and again.newton_iterations == 0
+    assert np.max(np.abs(again.u_loaded - neighbour.u_loaded)) < 1e-12
 
 
 def test_a_warm_guess_from_a_neighbouring_posture_carries_its_load_increment():
