@@ -16,7 +16,7 @@ import yaml
 from cosim.core.errors import ConfigError
 from cosim.sweep import expand, load_spec, run_sweep
 from cosim.sweep.report import write_reports
-from cosim.sweep.cases import distance, plan, point_of
+from cosim.sweep.cases import distance, plan, point_of, repeats
 from cosim.sweep.store import CaseStore
 from cosim.sweep.worker import run_case
 
@@ -110,6 +110,14 @@ def test_shipped_modulus_sweep_strain_part(tmp_path):
                                "config": os.path.join(CONFIGS, raw["bases"]["strain"]["config"])}}
     cases = expand(load_spec(_write(tmp_path, raw)))
     assert len(cases) == (5 * 10 + 1) * 9
+    # Table 2 lists postures 5 and 8 twice (as 6 and 9): those cases are solved once per level
+    twins = repeats(cases)
+    assert len(twins) == (5 * 10 + 1) * 2
+    by_id = {c.id: c for c in cases}
+    assert {(by_id[i].labels["split"], t.labels["split"]) for i, t in twins.items()} == {
+        ("posture_6", "posture_5"), ("posture_9", "posture_8")}
+    assert all(by_id[i].labels.get("factor") == t.labels.get("factor") and by_id[i].labels.get("axis")
+               == t.labels.get("axis") for i, t in twins.items())
 
 
 @pytest.mark.parametrize("name, n", [("sweep_modulus.yaml", (5 * 10 + 1) * (9 + 4)), ("sweep_adhesion.yaml", 16)])
@@ -320,6 +328,40 @@ def test_warm_started_fe_sweep_killed_and_resumed_gives_the_uninterrupted_values
         return
     on_dask = run_sweep(spec, str(tmp_path / "dask"), executor="dask", workers=2, plots=False)
     assert _results(on_dask) == _results(reference)   # same chains, same carriers, any executor
+
+
+def test_a_posture_repeated_under_another_name_is_solved_once_per_level_and_resumed(tmp_path):
+    """Its record is its twin's under its own name, with ``same_as``; a resume writes a lost one again."""
+    strain = os.path.join(CONFIGS, "validate_strain.yaml")
+    angles = {"mcp": 0, "pip": 30, "dip": 20}
+    spec = _write(tmp_path, {
+        "bases": {"s": {"config": strain, "overrides": {
+            "study.write_fields": False, "fem.mesh.size_mm": 3,
+            "study.postures": [{"name": "a", "posture_deg": angles}, {"name": "b", "posture_deg": angles}]}}},
+        "axes": [{"path": "fem.regions.lateral_bands.modulus_MPa", "relative": True, "values": [1.2]}],
+        "warm_start": True})
+    out = tmp_path / "out"
+    summary = run_sweep(spec, str(out), workers=1, plots=False)
+    assert summary["n_failed"] == 0 and summary["n_run"] == 2 and summary["n_repeated"] == 2
+    by_split = {(c["labels"].get("factor"), c["labels"]["split"]): c for c in summary["cases"]}
+    for factor in (1.0, 1.2):
+        a, b = by_split[factor, "a"], by_split[factor, "b"]
+        assert b["same_as"] == a["id"] and b["newton_iterations"] == 0 and a["newton_iterations"] > 0
+        assert b["labels"]["split"] == "b" and b["overrides"]["study.postures"][0]["name"] == "b"
+        rec = b["results"]["b"]
+        assert (rec["name"], rec["same_as"], rec["newton_iterations"]) == ("b", "a", 0)
+        drop = ("name", "same_as", "newton_iterations")
+        assert {k: v for k, v in rec.items() if k not in drop} == {
+            k: v for k, v in a["results"]["a"].items() if k not in drop}
+    # the repeated case is in the tables like any other, and not in the warm-start statistics
+    assert summary["warm_start"]["s"]["warm_cases"] == 1
+    with open(out / "cases.csv") as fh:
+        assert sum(1 for _ in csv.DictReader(fh)) == 4
+    lost = by_split[1.2, "b"]["id"]
+    os.unlink(out / "cases" / f"{lost}.json")
+    again = run_sweep(spec, str(out), workers=1, plots=False, resume=True)
+    assert again["n_run"] == 0 and again["n_resumed"] == 2
+    assert _results(again) == _results(summary)
 
 
 def test_dask_local_cluster_matches_the_local_pool(reference_run, tmp_path):

@@ -16,7 +16,7 @@ from typing import Any, Mapping
 from ..config import apply_overrides, config_hash, load_config, load_raw
 from .spec import Axis, SweepSpec, base_value
 
-__all__ = ["Case", "expand", "case_id", "plan", "point_of", "distance"]
+__all__ = ["Case", "expand", "case_id", "plan", "point_of", "distance", "repeats"]
 
 _SPLITTABLE = ("postures", "cases")
 
@@ -111,6 +111,32 @@ def expand(spec: SweepSpec) -> list[Case]:
             labels = {"base": name, **({"configuration": cname} if cname else {}), **plabels, **slabels}
             cases.append(Case(case_id(bhash, overrides), name, base.config, bhash, overrides, labels))
     return cases
+
+
+def _computation(case: Case) -> str:
+    """What a case computes: its base and overrides, a split posture without its name."""
+    over = dict(case.overrides)
+    entry = over.get("study.postures")
+    if isinstance(entry, list) and len(entry) == 1 and isinstance(entry[0], dict):
+        over["study.postures"] = [{k: v for k, v in entry[0].items() if k != "name"}]
+    return json.dumps({"base": case.base_hash, "config": case.config, "overrides": over},
+                      sort_keys=True, default=str)
+
+
+def repeats(cases: list[Case]) -> dict[str, Case]:
+    """Cases that repeat an earlier case's computation: id -> the first case that makes it.
+
+    A posture split keys on the posture, not its name (the reference study lists postures 5/6
+    and 8/9 twice): such a case is not solved again, its record is its twin's
+    (:func:`cosim.sweep.run.repeated_record`), as a study solves a repeated posture once.
+    """
+    first: dict[str, Case] = {}
+    out: dict[str, Case] = {}
+    for c in cases:
+        twin = first.setdefault(_computation(c), c)
+        if twin is not c:
+            out[c.id] = twin
+    return out
 
 
 def _number(x: Any) -> bool:

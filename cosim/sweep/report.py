@@ -57,7 +57,7 @@ def rows(spec: SweepSpec, records: list[dict]) -> list[dict]:
                         "value": labels.get("value"), "record": name, "status": rec.get("status"),
                         "CS": strain.get("CS"), "TS": strain.get("TS"), "slip_force_ratio": _get(r, keys.ratio),
                         "magnitude": _get(r, keys.magnitude), "direction": _get(r, keys.direction),
-                        "newton_iterations": r.get("newton_iterations")})
+                        "newton_iterations": r.get("newton_iterations"), "same_as": rec.get("same_as") or ""})
     return out
 
 
@@ -181,12 +181,13 @@ def warm_start_saving(records: list[dict]) -> dict:
     In a warm-started sweep the cold cases are the first nominal case of each
     posture family (solved from rest, :func:`cosim.sweep.cases.plan`); every other
     case starts from a neighbour (the other nominal cases of a family too: another
-    muscle, a repeated posture). ``saving`` is 1 - warm/cold mean Newton iterations.
+    muscle). A case repeating another's computation (``same_as``) is in neither group.
+    ``saving`` is 1 - warm/cold mean Newton iterations.
     """
     out: dict[str, dict] = {}
     for base in sorted({r.get("base") for r in records if r.get("base")}):
         mine = [r for r in records if r.get("base") == base and r.get("status") == "ok"
-                and r.get("newton_iterations") is not None]
+                and r.get("newton_iterations") is not None and not r.get("same_as")]
         entry: dict[str, Any] = {}
         for kind, group in (("cold", [r for r in mine if not r.get("warm_start")]),
                             ("warm", [r for r in mine if r.get("warm_start")])):
@@ -202,7 +203,7 @@ def warm_start_saving(records: list[dict]) -> dict:
 
 
 _COLUMNS = ("case_id", "base", "configuration", "axis", "factor", "value", "record", "status", "CS", "TS",
-            "slip_force_ratio", "magnitude", "direction", "newton_iterations")
+            "slip_force_ratio", "magnitude", "direction", "newton_iterations", "same_as")
 
 
 def write_reports(spec: SweepSpec, cases: list[Case], records: list[dict], out_dir: str,
@@ -217,7 +218,8 @@ def write_reports(spec: SweepSpec, cases: list[Case], records: list[dict], out_d
                "cases": [{"id": r["id"], "labels": r.get("labels", {}), "overrides": r.get("overrides", {}),
                           "status": r.get("status"), "newton_iterations": r.get("newton_iterations"),
                           "warm_start": r.get("warm_start", False), "wall_time_s": r.get("wall_time_s"),
-                          "results": r.get("results", {})} for r in records],
+                          "results": r.get("results", {}), **({"same_as": r["same_as"]} if r.get("same_as") else {})}
+                         for r in records],
                "findings": found, "warm_start": warm_start_saving(records),
                "warnings": [{"id": r["id"], "labels": r.get("labels", {}), "warning": w}
                             for r in records for w in r.get("warnings", ())], **(extra or {})}

@@ -6,6 +6,7 @@ output does not depend on the executor or on interruptions.
 """
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import os
@@ -16,14 +17,15 @@ from typing import Callable, TextIO
 from .. import outdir
 from ..core.errors import ConfigError, ConfigProblem
 from ..results import write_json
-from .cases import expand, plan
+from ..config import config_hash, load_config
+from .cases import Case, expand, plan, repeats
 from .executors import executor_for
 from .progress import Progress
 from .report import write_reports
 from .spec import load_spec
 from .store import CaseStore
 
-__all__ = ["run_sweep"]
+__all__ = ["run_sweep", "repeated_record"]
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +41,29 @@ def _holds_this_sweep(out_dir: str, ids: set[str]) -> bool:
     cases = os.path.join(out_dir, "cases")
     stored = {f[:-5] for f in os.listdir(cases) if f.endswith(".json")} if os.path.isdir(cases) else set()
     return bool((listed | stored) & ids)
+
+
+def repeated_record(record: dict, case: Case) -> dict:
+    """The record of ``case``, which repeats the computation of the case of ``record`` under
+    another posture name (:func:`cosim.sweep.cases.repeats`): a copy with this case's id,
+    labels, overrides and config hash, its results under its own posture name, ``same_as``
+    naming the twin (at both levels, as :mod:`cosim.studies.fe_strain` marks a repeated
+    posture) and no Newton iterations or wall time of its own."""
+    out = copy.deepcopy(record)
+    twin_split, split = record.get("labels", {}).get("split"), case.labels.get("split")
+    results = {}
+    for name, rec in out.get("results", {}).items():
+        if name == twin_split and split is not None:
+            name = split
+            rec = {**rec, "name": split, "same_as": twin_split, "newton_iterations": 0}
+        results[name] = rec
+    try:
+        own_hash = config_hash(load_config(case.config, overrides=list(case.overrides.items())))
+    except Exception:  # noqa: BLE001 - the twin's config loaded; keep its hash rather than fail the record
+        own_hash = record.get("config_hash")
+    out.update(id=case.id, labels=case.labels, overrides=case.overrides, results=results, same_as=record["id"],
+               config_hash=own_hash, newton_iterations=0, wall_time_s=0.0, warm_start=False)
+    return out
 
 
 def run_sweep(spec_path: str, out_dir: str, *, executor: str = "local", workers: int = 1,
@@ -92,16 +117,30 @@ def _run(spec_path: str, spec, cases: list, out_dir: str, run, *, workers: int, 
             log.warning("%d finished cases have no stored FE solutions (.warm.npz); they run again",
                         len(finished) - len(stored))
         finished = set(stored)
-    todo = [c for c in cases if c.id not in finished]
+    twins = repeats(cases)   # solved once: their records are copied from the twin's
+    repeated: dict[str, list[Case]] = {}
+    for c in cases:
+        if c.id in twins:
+            repeated.setdefault(twins[c.id].id, []).append(c)
+    solved = [c for c in cases if c.id not in twins]
+    todo = [c for c in solved if c.id not in finished]
     write_json(os.path.join(out_dir, "sweep.json"),
                {"spec": os.path.abspath(spec_path), "n_cases": len(cases),
                 "cases": [{"id": c.id, "base": c.base, "labels": c.labels} for c in cases]})
-    log.info("%d cases, %d finished before, %d to run (%s, %d workers)", len(cases), len(finished), len(todo),
-             executor, workers)
-    progress = Progress(len(cases), stream if stream is not None else sys.stderr, skipped=len(finished))
+    log.info("%d cases, %d finished before, %d to run, %d repeating another's computation (%s, %d workers)",
+             len(cases), len(finished), len(todo), len(twins), executor, workers)
+    progress = Progress(len(cases), stream if stream is not None else sys.stderr,
+                        skipped=len(finished) + sum(len(repeated.get(i, ())) for i in finished))
+
+    def put_repeats(record: dict) -> None:
+        for case in repeated.get(record["id"], ()):
+            store.put(repeated_record(record, case))
+
+    for cid in finished:   # a resumed sweep: the repeats of finished cases (their records may be missing)
+        put_repeats(store.get(cid))
     start = time.perf_counter()
     if spec.warm_start:  # the whole plan: finished cases put their stored solutions into the warm starts
-        tasks = plan(cases, True)
+        tasks = plan(solved, True)
         restore = stored.get if stored else None
     else:
         tasks, restore = plan(todo, False), None
@@ -110,15 +149,18 @@ def _run(spec_path: str, spec, cases: list, out_dir: str, run, *, workers: int, 
         if warm is not None:  # before the record: a stored record implies its solutions
             store.put_warm(record["id"], warm)
         store.put(record)
+        put_repeats(record)
         if record["status"] != "ok":
             log.warning("case %s %s: %s", record["id"], record["status"], record["reason"])
             log.info("case %s log:\n%s", record["id"], "\n".join(record.get("log_tail", [])))
-        progress.update(1, int(record["status"] != "ok"))
+        n = 1 + len(repeated.get(record["id"], ()))
+        progress.update(n, n * int(record["status"] != "ok"))
     elapsed = time.perf_counter() - start
     records = [store.get(c.id) or {"id": c.id, "base": c.base, "labels": c.labels, "overrides": c.overrides,
                                    "status": "not_run", "reason": "no record after the run", "results": {}}
                for c in cases]
     extra = {"executor": executor, "workers": workers, "n_run": len(todo), "n_resumed": len(finished),
+             "n_repeated": len(twins),
              "wall_time_s": elapsed, "cases_per_s": len(todo) / elapsed if elapsed > 0 and todo else None,
              "newton_iterations": sum(r.get("newton_iterations") or 0 for r in records)}
     return write_reports(spec, cases, records, out_dir, extra, plots=plots)
