@@ -33,7 +33,9 @@ What makes the posture ramp robust and cheap (the measured history is in docs/va
   back. The strains are those of a 24-step ramp to 1e-6 %; the last step of each ramp
   meets ``solver.tolerance``.
 * :func:`_project_out` puts predicted nodes back on the bone (or bed) surface,
-  so that the closing rest gap is not extrapolated into the bones.
+  so that the closing rest gap is not extrapolated into the bones; a guess whose
+  nodes lie only within the penalty's smoothing band (a neighbour's equilibrium)
+  is offered unprojected as well, and the lower energy is taken.
 * The first Newton iterations of a posture step start with a Levenberg shift
   (``solver.initial_shift``), raised after short steps: soft modes (free tendon
   flaps, band edges lifting off) would otherwise make full steps overshoot.
@@ -218,6 +220,15 @@ def _project_out(model: FEModel, u: np.ndarray, posture: dict) -> np.ndarray:
     return out
 
 
+def _within_penalty_band(model: FEModel, guess: np.ndarray, projected: np.ndarray) -> bool:
+    """Whether :func:`_project_out` moved ``guess``, but no node deeper than half the contact's
+    smoothing band: penetrations an equilibrium has (a neighbour's solution), which the
+    projection would undo, so the guess as it is is a candidate too."""
+    if projected is guess:
+        return False
+    return float(np.max(np.abs(projected - guess))) <= 0.5 * model.config.contact.smoothing
+
+
 def _retraction(model: FEModel, posture: dict):
     """``retract(u, du)`` for :func:`fem.newton.minimize`: ``u + du`` with every contact node near a bone
     moved along the bone's normal so that its gap is the one the linearised step predicts.
@@ -330,9 +341,9 @@ def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: 
         if target == 1.0:
             candidates.extend(end_guesses)
         guesses = [_push(model, d, skin) for d in candidates]
-        if cfg.project_predictor:  # a neighbour's equilibrium has nodes inside the penalty's reach: keep it too
+        if cfg.project_predictor:
             projected = [_project_out(model, g, posture) for g in guesses]
-            guesses = projected + [g for g, p in zip(guesses, projected) if p is not g]
+            guesses = projected + [g for g, p in zip(guesses, projected) if _within_penalty_band(model, g, p)]
         if len(guesses) > 1:  # the carried and the extrapolated state: start from the lower energy
             energies = [potential_energy(model, g, posture, load) for g in guesses]
             guess = guesses[int(np.nanargmin(energies))]
