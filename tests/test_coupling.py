@@ -55,6 +55,22 @@ def test_aitken_beats_constant_relaxation_and_rescues_a_divergent_map():
     assert divergent.converged
 
 
+def test_aitken_clips_its_factor_to_the_largest_magnitude():
+    """After a jump of the residual (the surrogate refresh of configs/cosim_free_extension.yaml) the
+    Irons-Tuck estimates swung to -4.9 and the window diverged: they are clipped to +-max_relaxation."""
+    x = np.zeros(2)
+    for cap, images, expected in ((1.0, ([1.0, 0.0], [3.0, 0.0]), -0.5 * 1.0 * 2.0 / 4.0),   # within the cap
+                                  (1.0, ([1.0, 0.0], [0.9, 0.0]), 1.0),       # -0.5 * 1 * (-0.1) / 0.01 = 5
+                                  (1.0, ([1.0, 0.0], [1.1, 0.0]), -1.0),      # -0.5 * 1 * 0.1 / 0.01 = -5
+                                  (100.0, ([1.0, 0.0], [0.9, 0.0]), 5.0)):
+        acc = Aitken(0.5, max_relaxation=cap)
+        acc.start_window()
+        acc.next(x, np.array(images[0]))
+        assert acc.omega == 0.5                      # the first iteration: the initial factor
+        acc.next(x, np.array(images[1]))
+        assert acc.omega == pytest.approx(expected)
+
+
 def test_iqn_ils_reuses_earlier_windows():
     op, exact = _linear_problem(1.2)
     fields = Fields((("joint_moments", tuple("abcde"), 1.0),))

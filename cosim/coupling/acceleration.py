@@ -6,6 +6,9 @@ into the next iterate (preCICE's terminology and algorithms):
 * :class:`ConstantRelaxation`: ``x + omega (x_tilde - x)``.
 * :class:`Aitken`: the relaxation factor adapts from the last two residuals
   (Irons-Tuck form); the first iteration of a window uses the initial factor.
+  The estimate is clipped to +-``max_relaxation``: after a jump of the residual
+  (a surrogate refresh in a free movement) the unclipped update swings between
+  large factors of either sign and diverges.
 * :class:`IQNILS`: interface quasi-Newton with inverse least squares
   (Degroote et al. 2009): a least-squares model of the inverse Jacobian from the
   differences of residuals and images, from this window and up to
@@ -52,12 +55,13 @@ class ConstantRelaxation:
 @dataclass
 class Aitken:
     initial_relaxation: float = 0.5
+    max_relaxation: float = 1.0
     omega: float = field(default=0.0, init=False)
     _r_prev: np.ndarray | None = field(default=None, init=False, repr=False)
 
     @classmethod
     def from_config(cls, cfg) -> Aitken:
-        return cls(cfg.relaxation)
+        return cls(cfg.relaxation, cfg.max_relaxation)
 
     def start_window(self) -> None:
         self._r_prev = None
@@ -71,6 +75,7 @@ class Aitken:
             denom = float(dr @ dr)
             if denom > 0.0:
                 self.omega = -self.omega * float(self._r_prev @ dr) / denom
+            self.omega = float(np.clip(self.omega, -self.max_relaxation, self.max_relaxation))
         self._r_prev = r
         return x + self.omega * r
 
