@@ -193,7 +193,9 @@ def _project_out(model: FEModel, u: np.ndarray, posture: dict) -> np.ndarray:
     applied to the node's whole column through the thickness, so the elements
     keep their shape. An extrapolated state can put nodes a few tenths of a
     millimetre inside a bone, where the penalty (5e7 N/m per node) makes forces
-    of 10 N and a tangent that sends the first Newton step far off. ``u`` itself when no node is inside.
+    of 10 N and a tangent that sends the first Newton step far off.
+
+    Returns ``u`` itself (not a copy) when no node is inside a bone.
     """
     if not model.config.contact.enabled:
         return u
@@ -226,7 +228,8 @@ def _within_penalty_band(model: FEModel, guess: np.ndarray, projected: np.ndarra
     projection would undo, so the guess as it is is a candidate too."""
     if projected is guess:
         return False
-    return float(np.max(np.abs(projected - guess))) <= 0.5 * model.config.contact.smoothing
+    shift = (projected - guess)[model.dofs]   # (N, 3) per node
+    return float(np.sqrt(np.max(np.einsum("ij,ij->i", shift, shift)))) <= 0.5 * model.config.contact.smoothing
 
 
 def _retraction(model: FEModel, posture: dict):
@@ -344,7 +347,7 @@ def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: 
         if cfg.project_predictor:
             projected = [_project_out(model, g, posture) for g in guesses]
             guesses = projected + [g for g, p in zip(guesses, projected) if _within_penalty_band(model, g, p)]
-        if len(guesses) > 1:  # the carried and the extrapolated state: start from the lower energy
+        if len(guesses) > 1:  # carried, extrapolated, a neighbour's, each projected or not: the lowest energy
             energies = [potential_energy(model, g, posture, load) for g in guesses]
             guess = guesses[int(np.nanargmin(energies))]
         else:

@@ -330,7 +330,28 @@ def test_warm_started_fe_sweep_killed_and_resumed_gives_the_uninterrupted_values
     assert _results(on_dask) == _results(reference)   # same chains, same carriers, any executor
 
 
-def test_a_posture_repeated_under_another_name_is_solved_once_per_level_and_resumed(tmp_path):
+def test_only_a_posture_repeated_under_another_name_is_a_repeat(tmp_path):
+    """Not a case listed twice (one id: solved as before), nor postures matched to measured data by name."""
+    strain = os.path.join(CONFIGS, "validate_strain.yaml")
+    angles = {"mcp": 0, "pip": 30, "dip": 20}
+    postures = [{"name": "a", "posture_deg": angles}, {"name": "b", "posture_deg": angles},
+                {"name": "c", "posture_deg": {**angles, "mcp": 30}}]
+    raw = {"bases": {"s": {"config": strain, "overrides": {"study.postures": postures}}},
+           "configurations": {"A": {}, "B": {}},
+           "axes": [{"path": "fem.regions.lateral_bands.modulus_MPa", "relative": True, "values": [1.2, 1.2]}]}
+    cases = expand(load_spec(_write(tmp_path, raw)))
+    twins = repeats(cases)
+    by_id = {c.id: c for c in cases}
+    assert twins and all(t.id != i for i, t in twins.items())
+    assert {(by_id[i].labels["split"], t.labels["split"]) for i, t in twins.items()} == {("b", "a")}
+    assert {t.id for t in twins.values()}.isdisjoint(twins)       # every twin is itself solved
+    (tmp_path / "measured.csv").write_text("posture,slip,mean_percent,sd_percent\n")   # (read by the study)
+    raw["bases"]["s"]["overrides"]["study.measured_file"] = str(tmp_path / "measured.csv")
+    assert repeats(expand(load_spec(_write(tmp_path, raw, "measured.yaml")))) == {}
+
+
+@pytest.mark.parametrize("warm", [True, False])
+def test_a_posture_repeated_under_another_name_is_solved_once_per_level_and_resumed(tmp_path, warm):
     """Its record is its twin's under its own name, with ``same_as``; a resume writes a lost one again."""
     strain = os.path.join(CONFIGS, "validate_strain.yaml")
     angles = {"mcp": 0, "pip": 30, "dip": 20}
@@ -339,7 +360,7 @@ def test_a_posture_repeated_under_another_name_is_solved_once_per_level_and_resu
             "study.write_fields": False, "fem.mesh.size_mm": 3,
             "study.postures": [{"name": "a", "posture_deg": angles}, {"name": "b", "posture_deg": angles}]}}},
         "axes": [{"path": "fem.regions.lateral_bands.modulus_MPa", "relative": True, "values": [1.2]}],
-        "warm_start": True})
+        "warm_start": warm})
     out = tmp_path / "out"
     summary = run_sweep(spec, str(out), workers=1, plots=False)
     assert summary["n_failed"] == 0 and summary["n_run"] == 2 and summary["n_repeated"] == 2
@@ -350,17 +371,18 @@ def test_a_posture_repeated_under_another_name_is_solved_once_per_level_and_resu
         assert b["labels"]["split"] == "b" and b["overrides"]["study.postures"][0]["name"] == "b"
         rec = b["results"]["b"]
         assert (rec["name"], rec["same_as"], rec["newton_iterations"]) == ("b", "a", 0)
-        drop = ("name", "same_as", "newton_iterations")
+        drop = ("name", "same_as", "newton_iterations", "warm_start")
         assert {k: v for k, v in rec.items() if k not in drop} == {
             k: v for k, v in a["results"]["a"].items() if k not in drop}
     # the repeated case is in the tables like any other, and not in the warm-start statistics
-    assert summary["warm_start"]["s"]["warm_cases"] == 1
+    if warm:
+        assert summary["warm_start"]["s"]["warm_cases"] == 1
     with open(out / "cases.csv") as fh:
         assert sum(1 for _ in csv.DictReader(fh)) == 4
     lost = by_split[1.2, "b"]["id"]
     os.unlink(out / "cases" / f"{lost}.json")
     again = run_sweep(spec, str(out), workers=1, plots=False, resume=True)
-    assert again["n_run"] == 0 and again["n_resumed"] == 2
+    assert (again["n_run"], again["n_resumed"], again["n_repeated"]) == (0, 2, 2)
     assert _results(again) == _results(summary)
 
 

@@ -69,7 +69,7 @@ class Aitken:
     def next(self, x: np.ndarray, x_tilde: np.ndarray) -> np.ndarray:
         r = x_tilde - x
         if self._r_prev is None:
-            self.omega = self.initial_relaxation
+            self.omega = min(self.initial_relaxation, self.max_relaxation)
         else:
             dr = r - self._r_prev
             denom = float(dr @ dr)

@@ -20,7 +20,7 @@ class AccelerationConfig:
     relaxation: float = setting(Number(gt=0, le=1), 0.5, doc="the constant factor, or the initial one "
                                 "(Aitken: first iteration of each window; IQN-ILS: while it has no columns)")
     max_relaxation: float = setting(Number(gt=0), 1.0, doc="Aitken: the factor's largest magnitude (its "
-                                    "estimates are clipped to +- this)")
+                                    "estimates are clipped to +- this; 1: no over-relaxation)")
     reuse_windows: int = setting(Number(integer=True, ge=0), 0, doc="IQN-ILS: earlier windows whose "
                                  "columns are kept (0: each window starts afresh; see docs/validation.md)")
     filter_limit: float = setting(Number(gt=0, lt=1), 1e-2, doc="IQN-ILS: drop a column whose QR "

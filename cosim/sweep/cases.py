@@ -113,14 +113,22 @@ def expand(spec: SweepSpec) -> list[Case]:
     return cases
 
 
-def _computation(case: Case) -> str:
-    """What a case computes: its base and overrides, a split posture without its name."""
-    over = dict(case.overrides)
-    entry = over.get("study.postures")
-    if isinstance(entry, list) and len(entry) == 1 and isinstance(entry[0], dict):
-        over["study.postures"] = [{k: v for k, v in entry[0].items() if k != "name"}]
-    return json.dumps({"base": case.base_hash, "config": case.config, "overrides": over},
-                      sort_keys=True, default=str)
+def _posture_override(case: Case) -> dict | None:
+    """The case's (first) overridden posture entry without its name (what it computes), else None."""
+    entry = case.overrides.get("study.postures")
+    if isinstance(entry, list) and entry and isinstance(entry[0], dict):
+        return {k: v for k, v in entry[0].items() if k != "name"}
+    return None
+
+
+def _names_measured_data(case: Case, raw_of: dict) -> bool:
+    """Whether the case's study reads measured data, which it matches by posture name."""
+    if "study.measured_file" in case.overrides:
+        return bool(case.overrides["study.measured_file"])
+    if case.config not in raw_of:
+        study = load_raw(case.config).get("study")
+        raw_of[case.config] = bool(study.get("measured_file")) if isinstance(study, dict) else False
+    return raw_of[case.config]
 
 
 def repeats(cases: list[Case]) -> dict[str, Case]:
@@ -129,12 +137,19 @@ def repeats(cases: list[Case]) -> dict[str, Case]:
     A posture split keys on the posture, not its name (the reference study lists postures 5/6
     and 8/9 twice): such a case is not solved again, its record is its twin's
     (:func:`cosim.sweep.run.repeated_record`), as a study solves a repeated posture once.
+    Not when the study reads measured data (matched by posture name, so the records differ).
     """
     first: dict[str, Case] = {}
     out: dict[str, Case] = {}
+    measured: dict[str, bool] = {}
     for c in cases:
-        twin = first.setdefault(_computation(c), c)
-        if twin is not c:
+        posture = _posture_override(c)
+        if posture is None or len(c.overrides["study.postures"]) != 1 or _names_measured_data(c, measured):
+            continue
+        over = {**c.overrides, "study.postures": [posture]}
+        key = json.dumps({"base": c.base_hash, "config": c.config, "overrides": over}, sort_keys=True, default=str)
+        twin = first.setdefault(key, c)
+        if twin is not c and twin.id != c.id:   # (equal ids: one computation listed twice, solved as before)
             out[c.id] = twin
     return out
 
@@ -183,9 +198,8 @@ def _family(case: Case) -> tuple:
     study's postures 5/6 and 8/9 are the same), a case split (the muscles of a
     held-finger study) shares the study's one posture.
     """
-    entry = case.overrides.get("study.postures")
-    shape = (json.dumps({k: v for k, v in entry[0].items() if k != "name"}, sort_keys=True, default=str)
-             if isinstance(entry, list) and entry and isinstance(entry[0], dict) else None)
+    posture = _posture_override(case)
+    shape = json.dumps(posture, sort_keys=True, default=str) if posture is not None else None
     return (case.base, case.labels.get("configuration"), shape)
 
 

@@ -16,8 +16,8 @@ from typing import Callable, TextIO
 
 from .. import outdir
 from ..core.errors import ConfigError, ConfigProblem
-from ..results import write_json
 from ..config import config_hash, load_config
+from ..results import write_json
 from .cases import Case, expand, plan, repeats
 from .executors import executor_for
 from .progress import Progress
@@ -50,19 +50,22 @@ def repeated_record(record: dict, case: Case) -> dict:
     naming the twin (at both levels, as :mod:`cosim.studies.fe_strain` marks a repeated
     posture) and no Newton iterations or wall time of its own."""
     out = copy.deepcopy(record)
-    twin_split, split = record.get("labels", {}).get("split"), case.labels.get("split")
+    twin, split = record.get("labels", {}).get("split"), case.labels.get("split")
+    rename = (lambda name: split if name == twin else name) if split is not None else (lambda name: name)
     results = {}
     for name, rec in out.get("results", {}).items():
-        if name == twin_split and split is not None:
-            name = split
-            rec = {**rec, "name": split, "same_as": twin_split, "newton_iterations": 0}
-        results[name] = rec
-    try:
-        own_hash = config_hash(load_config(case.config, overrides=list(case.overrides.items())))
-    except Exception:  # noqa: BLE001 - the twin's config loaded; keep its hash rather than fail the record
-        own_hash = record.get("config_hash")
+        if rename(name) != name:
+            rec = {**{k: v for k, v in rec.items() if k != "warm_start"}, "name": split, "same_as": twin,
+                   "newton_iterations": 0}
+        results[rename(name)] = rec
     out.update(id=case.id, labels=case.labels, overrides=case.overrides, results=results, same_as=record["id"],
-               config_hash=own_hash, newton_iterations=0, wall_time_s=0.0, warm_start=False)
+               config_hash=config_hash(load_config(case.config, overrides=list(case.overrides.items()))),
+               newton_iterations=0, wall_time_s=0.0, warm_start=False,
+               failed_cases=[rename(n) for n in out.get("failed_cases", [])],
+               warnings=[split + w[len(twin):] if split is not None and twin and w.startswith(twin + ":") else w
+                         for w in out.get("warnings", [])])
+    if out.get("status") != "ok":
+        out["reason"] = f"same as {record['id']}: {out.get('reason', '')}"
     return out
 
 
@@ -108,8 +111,13 @@ def _run(spec_path: str, spec, cases: list, out_dir: str, run, *, workers: int, 
          scheduler: str | None, resume: bool, stream: TextIO | None, plots: bool) -> dict:
     """The sweep itself, in a claimed folder."""
     store = CaseStore(os.path.join(out_dir, "cases"))
-    ids = {c.id for c in cases}
-    finished = store.finished() & ids if resume else set()
+    twins = repeats(cases)   # solved once: their records are copied from the twin's
+    repeated: dict[str, list[Case]] = {}
+    for c in cases:
+        if c.id in twins:
+            repeated.setdefault(twins[c.id].id, []).append(c)
+    solved = [c for c in cases if c.id not in twins]
+    finished = store.finished() & {c.id for c in solved} if resume else set()
     stored: dict = {}   # case id -> its stored FE solutions (warm-started resume)
     if spec.warm_start and finished:  # a finished case whose solutions are lost runs again (its chain needs them)
         stored = {cid: w for cid in finished if (w := store.get_warm(cid)) is not None}
@@ -117,12 +125,6 @@ def _run(spec_path: str, spec, cases: list, out_dir: str, run, *, workers: int, 
             log.warning("%d finished cases have no stored FE solutions (.warm.npz); they run again",
                         len(finished) - len(stored))
         finished = set(stored)
-    twins = repeats(cases)   # solved once: their records are copied from the twin's
-    repeated: dict[str, list[Case]] = {}
-    for c in cases:
-        if c.id in twins:
-            repeated.setdefault(twins[c.id].id, []).append(c)
-    solved = [c for c in cases if c.id not in twins]
     todo = [c for c in solved if c.id not in finished]
     write_json(os.path.join(out_dir, "sweep.json"),
                {"spec": os.path.abspath(spec_path), "n_cases": len(cases),
