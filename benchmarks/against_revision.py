@@ -64,13 +64,16 @@ def _numbers(value, path: str = "") -> dict[str, float]:
 
 
 def _results(out: str) -> dict[str, float]:
-    """A run's summary, or a sweep's case results by case id."""
+    """A run's summary, or a sweep's case results by where the case sits in the sweep (its labels:
+    a case id hashes the whole config, so a new config key with its default renames every case)."""
     cases = sorted(glob.glob(os.path.join(out, "cases", "*.json")))
     if cases:
         merged = {}
         for path in cases:
             record = json.load(open(path))
-            merged.update(_numbers(record.get("results", {}), record["id"]))
+            labels = record.get("labels")
+            where = ",".join(f"{k}={v}" for k, v in sorted(labels.items())) if labels else record["id"]
+            merged.update(_numbers(record.get("results", {}), where))
         return merged
     return _numbers(json.load(open(os.path.join(out, "summary.json"))))
 
