@@ -44,8 +44,8 @@ from .forms import assemble_svk, lame
 from .shell import FibreLaw, ans_energy, assemble_ans
 from .springs import SpringSet, build_springs, spring_terms
 
-__all__ = ["FEModel", "Potential", "build_fe_model", "potential", "potential_energy", "joint_moments", "node_positions",
-           "tendon_load_vector"]
+__all__ = ["FEModel", "Potential", "BoneTerms", "build_fe_model", "potential", "potential_energy", "bone_terms",
+           "joint_moments", "node_positions", "tendon_load_vector"]
 
 
 @dataclass(frozen=True)
@@ -160,6 +160,30 @@ class Potential:
     parts: dict
 
 
+@dataclass(frozen=True)
+class BoneTerms:
+    """The springs' and the contact's terms of one state: all the apparatus exerts on the bones."""
+
+    springs: object
+    contact: object
+
+
+def _bone_terms(model: FEModel, x: np.ndarray, poses: dict) -> BoneTerms:
+    s = model.springs
+    ct = None
+    if model.config.contact.enabled:
+        ct = contact_terms(x[model.contact_nodes], poses, model.capsules, model.contact_penalty,
+                           model.config.contact.smoothing, model.contact_standoff)
+    return BoneTerms(spring_terms(x[s.node], poses, s), ct)
+
+
+def bone_terms(model: FEModel, u: np.ndarray, posture: dict) -> BoneTerms:
+    """Spring and contact terms at displacement ``u`` [m] and joint angles ``posture`` [rad],
+    without the sheet's strain energy (a few per cent of :func:`potential`'s cost): the joint
+    moments, insertion and contact forces of a state need only these."""
+    return _bone_terms(model, node_positions(model, u), segment_poses(model.anatomy, posture))
+
+
 def _block_slots(tangent: sp.csr_matrix, dofs: np.ndarray) -> np.ndarray:
     """Position in ``tangent.data`` of every node's diagonal 3x3 block, shape (N, 3, 3).
 
@@ -247,17 +271,14 @@ def potential(model: FEModel, u: np.ndarray, posture: dict, load: np.ndarray, ta
         if K.indices.size != indices.size or not np.array_equal(K.indptr, indptr) \
                 or not np.array_equal(K.indices, indices):
             raise RuntimeError("the solid's sparsity pattern changed between evaluations")
-    x = node_positions(model, u)
     s = model.springs
-    st = spring_terms(x[s.node], poses, s)
+    bones = _bone_terms(model, node_positions(model, u), poses)
+    st, ct = bones.springs, bones.contact
     np.add.at(r, model.dofs[s.node], -st.force)
     block_slots, block_values = [slots[s.node]], [st.hessian]
     energy = w_el + st.energy - float(load @ u)
-    ct = None
-    if model.config.contact.enabled:
+    if ct is not None:
         cn = model.contact_nodes
-        ct = contact_terms(x[cn], poses, model.capsules, model.contact_penalty,
-                           model.config.contact.smoothing, model.contact_standoff)
         r[model.dofs[cn]] -= ct.force
         block_slots.append(slots[cn])
         block_values.append(ct.hessian)
@@ -283,11 +304,12 @@ def potential(model: FEModel, u: np.ndarray, posture: dict, load: np.ndarray, ta
     return Potential(energy=energy, residual=r, tangent=total, springs=st, contact=ct, parts=parts)
 
 
-def joint_moments(model: FEModel, pot: Potential, u: np.ndarray, posture: dict) -> dict[str, float]:
+def joint_moments(model: FEModel, pot: Potential | BoneTerms, u: np.ndarray, posture: dict) -> dict[str, float]:
     """Moment [N m] the apparatus exerts about each free joint (flexion positive).
 
     Sum over the bones distal to the joint of (r - c) x f . a, with f the spring
-    forces at their anchors and the contact forces at the contact nodes.
+    forces at their anchors and the contact forces at the contact nodes (``pot``: the
+    state's :func:`potential` or :func:`bone_terms`).
     """
     axes = joint_axes(model.anatomy, posture)
     x = node_positions(model, u)

@@ -12,7 +12,7 @@ import numpy as np
 from cosim.core.anatomy import segment_poses
 from .config import REGIONS
 from .forms import element_green_lagrange
-from .model import FEModel, joint_moments, node_positions, potential, tendon_load_vector
+from .model import FEModel, bone_terms, joint_moments, node_positions
 from .solve import FESolution
 from .springs import spring_terms
 
@@ -130,10 +130,10 @@ def region_strains(model: FEModel, u: np.ndarray) -> dict[str, dict[str, float]]
     return out
 
 
-def state_report(model: FEModel, u: np.ndarray, posture: dict, tendon_forces: dict) -> dict:
-    """Joint moments, spring-group forces, contact resultants and penetration of one state."""
-    load = tendon_load_vector(model, tendon_forces)
-    pot = potential(model, u, posture, load, tangent=False)
+def state_report(model: FEModel, u: np.ndarray, posture: dict) -> dict:
+    """Joint moments, spring-group forces, contact resultants and penetration of one state (from
+    the springs and the contact alone, :func:`fem.model.bone_terms`)."""
+    pot = bone_terms(model, u, posture)
     moments = joint_moments(model, pot, u, posture)
     s = model.springs
     groups = {}
@@ -147,10 +147,8 @@ def state_report(model: FEModel, u: np.ndarray, posture: dict, tendon_forces: di
         for seg, f in pot.contact.bone_force.items():
             total = f.sum(axis=0)
             contact[seg] = {"resultant_N": total.tolist(), "magnitude_N": float(np.linalg.norm(total))}
-    free = np.linalg.norm(pot.residual)
     return {"joint_moments_Nm": moments, "spring_groups": groups, "contact": contact,
-            "max_penetration_m": pot.contact.max_penetration if pot.contact else 0.0,
-            "residual_norm_N": float(free), "energy_J": pot.energy, "energy_parts_J": pot.parts}
+            "max_penetration_m": pot.contact.max_penetration if pot.contact else 0.0}
 
 
 def write_fields(model: FEModel, sol: FESolution, folder: str, name: str) -> list[str]:

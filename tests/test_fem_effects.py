@@ -244,8 +244,8 @@ def _observed(model, sol) -> dict:
     """Slip strains [-], the EDC's joint moments [N m] and the slip insertions' pulls on their
     bones along them [N], each loaded minus unloaded (the load's share, as Eq. 1 takes it)."""
     assert sol.converged, sol.message
-    loaded = state_report(model, sol.u_loaded, sol.posture, sol.tendon_forces)
-    unloaded = state_report(model, sol.u_unloaded, sol.posture, {})
+    loaded = state_report(model, sol.u_loaded, sol.posture)
+    unloaded = state_report(model, sol.u_unloaded, sol.posture)
     poses = segment_poses(model.anatomy, sol.posture)
     out = dict(slip_strains(model, sol))
     for j in ("mcp", "pip", "dip"):

@@ -414,10 +414,12 @@ def test_apparatus_force_and_moment_balance_at_convergence(coarse):
 
 
 def test_joint_moments_equal_partial_derivative_of_potential_at_fixed_u(coarse):
-    from fem.model import joint_moments, potential
+    from fem.model import bone_terms, joint_moments, potential
     model, sol, load, pot = coarse
     u = sol.u_loaded
     moments = joint_moments(model, pot, u, MILD)
+    # the springs' and contact's terms alone (what the state reports use) give the same moments
+    assert joint_moments(model, bone_terms(model, u, MILD), u, MILD) == moments
     # h: at fixed u the penalty contact makes Pi very curved in q (k ~ 5e7 N/m times lever arms
     # ~1 cm, with nodes entering and leaving contact): in the unloaded state the MCP central
     # difference is off by 54 % at h = 1e-4, 5 % at 1e-5, 0.4 % at 1e-6 and 5e-8 at 1e-7 rad.

@@ -54,7 +54,7 @@ def test_loaded_equal_to_unloaded_gives_zero_slip_forces(apparatus):
                      converged=True, message="")
     f = slip_forces(apparatus, sol)
     assert f.cs == 0.0 and f.ts == 0.0 and f.ratio is None
-    groups = state_report(apparatus, u, posture, {})["spring_groups"]
+    groups = state_report(apparatus, u, posture)["spring_groups"]
     for total, group in ((f.cs_loaded, "central_slip_insertion"), (f.ts_loaded, "terminal_slip_insertion")):
         assert total > 1.0
         assert total == pytest.approx(np.linalg.norm(groups[group]["resultant_N"]), rel=1e-12)

@@ -147,11 +147,11 @@ class FeApparatus:
         if not sol.converged:
             raise ConvergenceError(f"FE apparatus: {sol.message}")
         if reuse is None:
-            passive = state_report(self.model, sol.u_unloaded, at, {})["joint_moments_Nm"]
+            passive = state_report(self.model, sol.u_unloaded, at)["joint_moments_Nm"]
             self._unloaded = reuse = (sol, passive)
         if self.keep_last_solution:
             self._last = sol
-        loaded = state_report(self.model, sol.u_loaded, at, sol.tendon_forces)["joint_moments_Nm"]
+        loaded = state_report(self.model, sol.u_loaded, at)["joint_moments_Nm"]
         if not self.subtract_passive:
             return dict(loaded)
         return {j: loaded[j] - reuse[1][j] for j in joints}

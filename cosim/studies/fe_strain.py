@@ -45,8 +45,8 @@ def posture_record(model, sol, name: str) -> dict:
     if not sol.converged:
         return rec
     strains = slip_strains(model, sol)
-    loaded = state_report(model, sol.u_loaded, sol.posture, sol.tendon_forces)
-    unloaded = state_report(model, sol.u_unloaded, sol.posture, {})
+    loaded = state_report(model, sol.u_loaded, sol.posture)
+    unloaded = state_report(model, sol.u_unloaded, sol.posture)
     rec.update({
         "strain_percent": {k: 100.0 * v for k, v in strains.items()},
         "joint_moments_Nm": loaded["joint_moments_Nm"],
