@@ -118,8 +118,8 @@ def main(argv=None) -> int:
     shared = sorted(set(ours) & set(theirs))
     print(f"{len(shared)} numbers compared ({len(set(ours) ^ set(theirs))} only on one side)")
     if not shared:
-        print("  nothing to compare: a sweep's case ids hold its config hash, which differs when the"
-              " revisions' configs or schema do")
+        print("  nothing to compare: the two runs share no result (a sweep's cases are matched by"
+              " their labels, a run's by its summary keys)")
     worst: dict[str, tuple[float, str]] = {}
     for key in shared:
         d = abs(ours[key] - theirs[key])

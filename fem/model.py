@@ -39,10 +39,10 @@ from cosim.core.anatomy import DISTAL_SEGMENTS, SEGMENTS, Anatomy, joint_axes, s
 from meshes.apparatus import build_apparatus_mesh
 from .cache import Recent
 from .config import REGIONS, FemConfig
-from .contact import Capsule, bone_capsules, contact_terms
+from .contact import Capsule, ContactTerms, bone_capsules, contact_terms
 from .forms import assemble_svk, lame
 from .shell import FibreLaw, ans_energy, assemble_ans
-from .springs import SpringSet, build_springs, spring_terms
+from .springs import SpringSet, SpringTerms, build_springs, spring_terms
 
 __all__ = ["FEModel", "Potential", "BoneTerms", "build_fe_model", "potential", "potential_energy", "bone_terms",
            "joint_moments", "node_positions", "tendon_load_vector"]
@@ -154,9 +154,9 @@ class Potential:
 
     energy: float
     residual: np.ndarray
-    tangent: sp.csr_matrix | None    # None when asked for the forces only
-    springs: object
-    contact: object
+    tangent: sp.csr_matrix
+    springs: SpringTerms
+    contact: ContactTerms | None
     parts: dict
 
 
@@ -164,8 +164,8 @@ class Potential:
 class BoneTerms:
     """The springs' and the contact's terms of one state: all the apparatus exerts on the bones."""
 
-    springs: object
-    contact: object
+    springs: SpringTerms
+    contact: ContactTerms | None
 
 
 def _bone_terms(model: FEModel, x: np.ndarray, poses: dict) -> BoneTerms:
@@ -257,15 +257,15 @@ def potential_energy(model: FEModel, u: np.ndarray, posture: dict, load: np.ndar
     return total
 
 
-def potential(model: FEModel, u: np.ndarray, posture: dict, load: np.ndarray, tangent: bool = True) -> Potential:
+def potential(model: FEModel, u: np.ndarray, posture: dict, load: np.ndarray) -> Potential:
     """Total potential, residual dPi/du and tangent at displacement ``u`` [m], joint angles
-    ``posture`` [rad] and dead load vector ``load`` [N]; ``tangent=False``: no tangent (None), for
-    outputs that need the forces only."""
+    ``posture`` [rad] and dead load vector ``load`` [N] (outputs that need the forces on the bones
+    only: :func:`bone_terms`)."""
     indptr, indices, slots = _pattern(model)
     poses = segment_poses(model.anatomy, posture)
-    w_el, r, K = assemble_ans(model.basis, u, model.lam, model.mu, fibre=model.fibre, tangent=tangent)
-    K = K.tocsr() if tangent else None
-    if tangent and K.indices is not indices:  # the kernel's cached pattern arrays: nothing to check
+    w_el, r, K = assemble_ans(model.basis, u, model.lam, model.mu, fibre=model.fibre)
+    K = K.tocsr()
+    if K.indices is not indices:  # the kernel's cached pattern arrays: nothing to check
         if not K.has_sorted_indices:
             K = K.sorted_indices()
         if K.indices.size != indices.size or not np.array_equal(K.indptr, indptr) \
@@ -293,12 +293,10 @@ def potential(model: FEModel, u: np.ndarray, posture: dict, load: np.ndarray, ta
         block_values.append(np.broadcast_to(k * P, (len(nodes), 3, 3)))
     energy += w_guide
     r = r - load
-    total = None
-    if tangent:
-        data = K.data + np.bincount(np.concatenate([b.ravel() for b in block_slots]),
-                                    weights=np.concatenate([np.ravel(v) for v in block_values]),
-                                    minlength=K.data.size)
-        total = sp.csr_matrix((data, indices, indptr), shape=K.shape)
+    data = K.data + np.bincount(np.concatenate([b.ravel() for b in block_slots]),
+                                weights=np.concatenate([np.ravel(v) for v in block_values]),
+                                minlength=K.data.size)
+    total = sp.csr_matrix((data, indices, indptr), shape=K.shape)
     parts = {"strain": w_el, "springs": st.energy, "contact": ct.energy if ct else 0.0,
              "tendon_guides": w_guide, "load": -float(load @ u)}
     return Potential(energy=energy, residual=r, tangent=total, springs=st, contact=ct, parts=parts)

@@ -133,22 +133,22 @@ def region_strains(model: FEModel, u: np.ndarray) -> dict[str, dict[str, float]]
 def state_report(model: FEModel, u: np.ndarray, posture: dict) -> dict:
     """Joint moments, spring-group forces, contact resultants and penetration of one state (from
     the springs and the contact alone, :func:`fem.model.bone_terms`)."""
-    pot = bone_terms(model, u, posture)
-    moments = joint_moments(model, pot, u, posture)
+    terms = bone_terms(model, u, posture)
+    moments = joint_moments(model, terms, u, posture)
     s = model.springs
     groups = {}
     for gi, name in enumerate(s.groups):
         sel = s.group == gi
-        groups[name] = {"total_tension_N": float(pot.springs.tension[sel].sum()),
-                        "resultant_N": (-pot.springs.force[sel]).sum(axis=0).tolist(),
-                        "max_tension_N": float(pot.springs.tension[sel].max(initial=0.0))}
+        groups[name] = {"total_tension_N": float(terms.springs.tension[sel].sum()),
+                        "resultant_N": (-terms.springs.force[sel]).sum(axis=0).tolist(),
+                        "max_tension_N": float(terms.springs.tension[sel].max(initial=0.0))}
     contact = {}
-    if pot.contact is not None:
-        for seg, f in pot.contact.bone_force.items():
+    if terms.contact is not None:
+        for seg, f in terms.contact.bone_force.items():
             total = f.sum(axis=0)
             contact[seg] = {"resultant_N": total.tolist(), "magnitude_N": float(np.linalg.norm(total))}
     return {"joint_moments_Nm": moments, "spring_groups": groups, "contact": contact,
-            "max_penetration_m": pot.contact.max_penetration if pot.contact else 0.0}
+            "max_penetration_m": terms.contact.max_penetration if terms.contact else 0.0}
 
 
 def write_fields(model: FEModel, sol: FESolution, folder: str, name: str) -> list[str]:

@@ -355,11 +355,9 @@ def _geometric(sh: _Shell, S: np.ndarray) -> np.ndarray:
     return _blocked((S * sh.dx[..., None]).reshape(nel, -1), sh.P).reshape(nel, nb, nb)
 
 
-def assemble_ans(basis, u: np.ndarray, lam_e, mu_e, ans: bool = True, fibre: FibreLaw | None = None,
-                 tangent: bool = True):
+def assemble_ans(basis, u: np.ndarray, lam_e, mu_e, ans: bool = True, fibre: FibreLaw | None = None):
     """Energy [J], residual [N] and consistent tangent [N/m] (CSR, the pattern of
-    :func:`fem.forms.assemble_svk`; None with ``tangent=False``, a third of the cost) of the ANS
-    solid shell; ``ans=False`` gives plain SVK; ``fibre``: the toe region and prestrain of
+    :func:`fem.forms.assemble_svk`) of the ANS solid shell; ``ans=False`` gives plain SVK; ``fibre``: the toe region and prestrain of
     :class:`FibreLaw` (module docstring)."""
     k = _kernel(basis)
     sh, toe = _law(basis, ans, fibre)
@@ -367,18 +365,15 @@ def assemble_ans(basis, u: np.ndarray, lam_e, mu_e, ans: bool = True, fibre: Fib
     lam, mu = _per_element(lam_e, nel, "lam_e"), _per_element(mu_e, nel, "mu_e")
     g, e = _strains(sh, u, k.edofs)
     S = _stress(sh, e, lam, mu)
-    C = lam[:, None, None, None] * sh.C[0] + mu[:, None, None, None] * sh.C[1] if tangent else None
+    C = lam[:, None, None, None] * sh.C[0] + mu[:, None, None, None] * sh.C[1]
     energy = float(0.5 * np.sum(sh.dx * np.sum(e * S, axis=-1)))
     if toe is not None:
         D, dD, d2D = toe_correction(np.sum(toe.A * e[toe.sel], axis=-1), toe.e0, toe.Y)
         energy += float(np.sum(sh.dx[toe.sel] * D))
         S[toe.sel] += dD[..., None] * toe.A
-        if tangent:
-            C[toe.sel] += d2D[..., None, None] * toe.A[..., :, None] * toe.A[..., None, :]
+        C[toe.sel] += d2D[..., None, None] * toe.A[..., :, None] * toe.A[..., None, :]
     re, Ke = _element_forces_and_stiffness(sh, g, S, C)
     residual = np.bincount(k.edofs.ravel(), weights=re.ravel(), minlength=k.ndofs)
-    if not tangent:
-        return energy, residual, None
     Kg = _geometric(sh, S)
     for i in range(3):                                             # the same for each displacement component
         Ke[:, :, i, :, i] += Kg

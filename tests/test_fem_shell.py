@@ -71,8 +71,6 @@ def test_residual_and_tangent_are_derivatives_of_the_energy(bent):
     assert (plus[0] - minus[0]) / (2 * h) == pytest.approx(r @ d, rel=1e-6)
     assert np.linalg.norm((plus[1] - minus[1]) / (2 * h) - K @ d) <= 1e-6 * np.linalg.norm(K @ d)
     assert abs(K - K.T).max() <= 1e-12 * abs(K).max()
-    forces_only = assemble_ans(basis, u, 3e7, 2e7, tangent=False)     # the outputs' cheaper call
-    assert forces_only[0] == e and np.array_equal(forces_only[1], r) and forces_only[2] is None
 
 
 def test_rigid_rotation_is_strain_free(bent):

@@ -51,7 +51,10 @@ def repeated_record(record: dict, case: Case) -> dict:
     posture) and no Newton iterations or wall time of its own."""
     out = copy.deepcopy(record)
     twin, split = record.get("labels", {}).get("split"), case.labels.get("split")
-    rename = (lambda name: split if name == twin else name) if split is not None else (lambda name: name)
+
+    def rename(name: str) -> str:
+        return split if split is not None and name == twin else name
+
     results = {}
     for name, rec in out.get("results", {}).items():
         if rename(name) != name:
@@ -62,7 +65,7 @@ def repeated_record(record: dict, case: Case) -> dict:
                config_hash=config_hash(load_config(case.config, overrides=list(case.overrides.items()))),
                newton_iterations=0, wall_time_s=0.0, warm_start=False,
                failed_cases=[rename(n) for n in out.get("failed_cases", [])],
-               warnings=[split + w[len(twin):] if split is not None and twin and w.startswith(twin + ":") else w
+               warnings=[rename(w[:len(twin)]) + w[len(twin):] if twin and w.startswith(twin + ":") else w
                          for w in out.get("warnings", [])])
     if out.get("status") != "ok":
         out["reason"] = f"same as {record['id']}: {out.get('reason', '')}"
