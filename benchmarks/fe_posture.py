@@ -1,23 +1,26 @@
-"""FE posture benchmark: the current solver settings and the previous ones side by side.
+"""FE posture benchmark: the current solver settings and a peer (the previous settings, or SuperLU) side by side.
 
 For each posture of a ``fe_strain`` config (default: configs/validate_strain.yaml) the
 apparatus is solved from rest (posture ramp, then tendon-force ramp) twice: with the
-config as it is ("ours") and with the solver settings used before 2026-12-18
-("previous": three initial posture steps, intermediate posture steps converged to 1e-2,
-no stall rule, no step floor; ``PREVIOUS``). Per posture it prints, for both, the
+config as it is ("ours") and with a peer: ``--peer previous`` (default), the solver
+settings used before 2026-12-18 (three initial posture steps, intermediate posture steps
+converged to 1e-2, no stall rule, no step floor, SuperLU; ``PEERS``), or ``--peer
+superlu``, ours with the SuperLU factorisation instead of the LDL^T. Per posture it prints, for both, the
 converged flag, Newton iterations, CPU and wall time and the slip strains of Eq. 1 of
-Jadelis et al. 2023, then the ratio previous / ours of iterations and CPU time and the
+Jadelis et al. 2023, then the ratio peer / ours of iterations and CPU time and the
 strain differences. ``cpu_s`` is the process CPU time of the solve: on a shared machine
 it shows the cost without the time spent waiting for a core.
 
 Then the linear algebra on the tangent of the last loaded state: one SuperLU
 factorisation (fem.linear.factorise), one with the reused ordering
-(fem.linear.OrderedSolver, as the Newton iterations use it), and, when installed, PARDISO
-(pypardiso) and CHOLMOD (scikit-sparse), neither of which the project depends on.
+(fem.linear.OrderedSolver), one LDL^T with the reused analysis (fem.linear.LDLSolver, the
+default), and, when installed, PARDISO (pypardiso) and CHOLMOD (scikit-sparse), neither of
+which the project depends on.
 
 Run from the repository root::
 
-    python benchmarks/fe_posture.py [--config CFG] [--set KEY=VALUE ...] [--postures 1,3,8] [--only ours]
+    python benchmarks/fe_posture.py [--config CFG] [--set KEY=VALUE ...] [--postures 1,3,8]
+        [--peer previous|superlu] [--only ours|peer]
 """
 from __future__ import annotations
 
@@ -32,14 +35,16 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 import cosim  # noqa: E402
 from cosim.pool import keep_freed_memory  # noqa: E402
-from fem.linear import OrderedSolver, factorise  # noqa: E402
+from fem.linear import LDLSolver, OrderedSolver, factorise  # noqa: E402
 from fem.model import build_fe_model, potential, tendon_load_vector  # noqa: E402
 from fem.outputs import slip_strains  # noqa: E402
 from fem.solve import solve_posture  # noqa: E402
 
-#: the solver settings before 2026-12-18, as config overrides
-PREVIOUS = ("fem.solver.rotation_steps=3", "fem.solver.posture_step_tolerance=0.01",
-            "fem.solver.stall_iterations=0", "fem.solver.min_step=1e-12")
+#: the peers, as config overrides: the solver settings before 2026-12-18, and ours with SuperLU
+PEERS = {"previous": ("fem.solver.rotation_steps=3", "fem.solver.posture_step_tolerance=0.01",
+                      "fem.solver.stall_iterations=0", "fem.solver.min_step=1e-12",
+                      "fem.solver.linear_solver=superlu"),
+         "superlu": ("fem.solver.linear_solver=superlu",)}
 
 
 def _best(f, repeat: int = 3) -> float:
@@ -59,6 +64,9 @@ def linear_solver_times(K) -> dict:
     b = np.ones(K.shape[0])
     reuse.solve(K, b)
     out["superlu_reused_ordering"] = _best(lambda: reuse.solve(K, b))
+    ldl = LDLSolver()
+    ldl.solve(K, b)
+    out["ldl_reused_analysis"] = _best(lambda: ldl.solve(K, b))
     try:
         import scipy.sparse as sp
         from pypardiso import PyPardisoSolver
@@ -97,19 +105,20 @@ def main(argv=None) -> int:
     parser.add_argument("--config", default="configs/validate_strain.yaml")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--postures", default="", help="1-based indices, comma separated (default all)")
-    parser.add_argument("--only", choices=("ours", "previous"), help="run one of the two settings")
+    parser.add_argument("--peer", choices=tuple(PEERS), default="previous", help="what ours is compared with")
+    parser.add_argument("--only", choices=("ours", "peer"), help="run one of the two")
     args = parser.parse_args(argv)
     keep_freed_memory()   # as the command line runs
-    variants = {"ours": list(args.set), "previous": list(args.set) + list(PREVIOUS)}
+    variants = {"ours": list(args.set), args.peer: list(args.set) + list(PEERS[args.peer])}
     if args.only:
-        variants = {args.only: variants[args.only]}
+        variants = {name: v for name, v in variants.items() if (name == "ours") == (args.only == "ours")}
     models = {}
     for name, overrides in variants.items():
         cfg = cosim.load_config(args.config, overrides=overrides)
         models[name] = build_fe_model(cfg.anatomy, cfg.fem)
     model = next(iter(models.values()))
     print(f"model: {model.mesh.hexes.shape[0]} hexes, {model.ndofs} dofs; OPENBLAS_NUM_THREADS="
-          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}; previous = {' '.join(PREVIOUS)}")
+          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}; {args.peer} = {' '.join(PEERS[args.peer])}")
     forces = dict(cfg.study.tendon_forces)
     chosen = [int(i) - 1 for i in args.postures.split(",") if i] or range(len(cfg.study.postures))
     cols = "".join(f" {n[:4] + '_' + c:>10}" for n in variants for c in ("it", "cpu_s", "wall_s", "CS%", "TS%"))
@@ -127,7 +136,7 @@ def main(argv=None) -> int:
                     f" {s['TS']:10.6f}")
             last = (m, sol)
         if len(res) == 2:
-            (so, co, s_o), (sp_, cp, s_p) = res["ours"], res["previous"]
+            (so, co, s_o), (sp_, cp, s_p) = res["ours"], res[args.peer]
             row += (f" {sp_.newton_iterations / max(so.newton_iterations, 1):8.2f} {cp / max(co, 1e-9):9.2f}"
                     f" {s_o['CS'] - s_p['CS']:9.2e} {s_o['TS'] - s_p['TS']:9.2e}")
         print(row, flush=True)

@@ -239,6 +239,10 @@ class SolverConfig:
                                   "it makes a band sliding over a cylinder converge in 5 iterations instead of "
                                   "41, but saves nothing on the apparatus, whose slow iterations are the free "
                                   "intrinsic tendons and the hood edges settling (docs/validation.md)")
+    linear_solver: str = setting(Text(("ldl", "superlu")), "ldl", doc="the sparse factorisation of each Newton "
+                                 "step (fem.linear): ldl, QDLDL's LDL^T with its symbolic analysis reused (SuperLU "
+                                 "where it cannot factorise a tangent accurately); superlu, SuperLU with its "
+                                 "ordering reused")
     min_step: float = setting(Number(gt=0, le=1), 1e-4, doc="smallest ramp step [-] (fraction of the "
                               "posture or of the tendon load): a ramp whose step would be cut below it "
                               "fails with that reason")

@@ -1,12 +1,21 @@
-"""Sparse LU solves of the symmetric tangents of the FE potential.
+"""Sparse solves of the symmetric tangents of the FE potential.
 
 The Newton steps of :func:`fem.newton.minimize` solve one symmetric sparse
 system per iteration, and along a load ramp every tangent has the same
-sparsity pattern. :func:`factorise` is SuperLU tuned for such matrices
-(symmetric mode, minimum-degree ordering of A^T + A, relaxed diagonal
-pivoting), faster than ``spsolve``'s default at the same accuracy.
-:class:`OrderedSolver` also computes that fill-reducing ordering once per
-pattern and reuses it, which skips SuperLU's ordering phase.
+sparsity pattern. Two solvers share one interface (``solve(A, b)``, a
+``factorisations`` count), chosen by ``fem.solver.linear_solver``
+(:func:`linear_solver`):
+
+* :class:`LDLSolver` (``ldl``, the default): QDLDL's LDL^T (Goulart, Stellato and
+  Banjac, the factorisation of the OSQP solver), whose AMD ordering and elimination
+  tree are computed at the first solve of a pattern and reused; each later solve
+  is a numeric factorisation only, half the time of SuperLU's on the apparatus.
+  It does not pivot, so a tangent it cannot factorise accurately (indefinite,
+  far from equilibrium) is handed to SuperLU.
+* :class:`OrderedSolver` (``superlu``): :func:`factorise`, SuperLU tuned for
+  such matrices (symmetric mode, minimum-degree ordering of A^T + A, relaxed
+  diagonal pivoting), with that fill-reducing ordering computed once per
+  pattern and reused, which skips SuperLU's ordering phase.
 
 Alternatives measured (2026-12-18) on the 6156-dof tangent of the 1.5 mm apparatus
 (CPU time, one thread, a loaded machine), against SuperLU's 33 ms, 29 ms with the
@@ -22,6 +31,10 @@ reused ordering:
   numeric 18 ms (simplicial) or 27 ms (supernodal); it fails on the indefinite
   tangents far from equilibrium, and needs SuiteSparse from the system
   (scikit-sparse 0.5 does not build against Debian 12's): not adopted.
+* On 2026-12-25 (quiet machine, the loaded tangent at MCP 60 / PIP 30 / DIP 20 deg):
+  SuperLU with the reused ordering 18.7 ms; QDLDL 18.4 ms with its analysis, 9.6 ms
+  refactorising the full matrix, 8.0 ms its upper triangle (kept); cholespy 2.2 (CHOLMOD
+  in a wheel) 21.7 ms, with no refactorisation that keeps the analysis: not adopted.
 * SuperLU orderings: MMD on A^T + A (kept) gives 667 000 nonzeros in L + U;
   MMD on A^T A 815 000, COLAMD 1 110 000, reverse Cuthill-McKee 1 021 000, a
   geometric nested dissection of the flat pattern 1 170 000, all slower.
@@ -30,15 +43,16 @@ from __future__ import annotations
 
 import hashlib
 import warnings
-from typing import Optional
+from typing import Optional, Protocol, Union
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
+import qdldl
 
 from .cache import Recent
 
-__all__ = ["OrderedSolver", "factorise"]
+__all__ = ["LDLSolver", "LinearSolver", "OrderedSolver", "factorise", "linear_solver"]
 
 
 def factorise(A: sp.spmatrix) -> Optional[spl.SuperLU]:
@@ -94,6 +108,13 @@ def _ordering(A: sp.csc_matrix) -> tuple | None:
 _ORDERINGS = Recent(4)
 
 
+def _as_csc(A: sp.spmatrix) -> sp.csc_matrix:
+    """``A`` (symmetric) as CSC: the CSR arrays of A are the CSC arrays of A^T = A (no conversion)."""
+    if sp.isspmatrix_csr(A) or getattr(A, "format", "") == "csr":
+        return sp.csc_matrix((A.data, A.indices, A.indptr), shape=A.shape)
+    return sp.csc_matrix(A)
+
+
 class OrderedSolver:
     """Sparse LU solves of a sequence of symmetric matrices with one sparsity pattern.
 
@@ -139,11 +160,7 @@ class OrderedSolver:
         numpy.ndarray or None
             The solution, or ``None`` if ``A`` is singular.
         """
-        if sp.isspmatrix_csr(A) or getattr(A, "format", "") == "csr":
-            # symmetric: the CSR arrays of A are the CSC arrays of A^T = A (no conversion)
-            A = sp.csc_matrix((A.data, A.indices, A.indptr), shape=A.shape)
-        else:
-            A = sp.csc_matrix(A)
+        A = _as_csc(A)
         self.factorisations += 1
         same = self._key is not None and A.indices is self._key[1]
         if not same:
@@ -172,3 +189,99 @@ class OrderedSolver:
         x = np.empty_like(b)
         x[self._perm] = lu.solve(b[self._perm])
         return x
+
+
+class LDLSolver:
+    """Sparse LDL^T solves (QDLDL) of a sequence of symmetric matrices with one sparsity pattern.
+
+    The first solve of a pattern computes QDLDL's symbolic analysis (AMD ordering
+    of the upper triangle, elimination tree); later solves of the same pattern only
+    factorise numerically (``qdldl.Solver.update``), which gives the bits a fresh
+    factorisation gives. Without pivoting an LDL^T of an indefinite matrix may be
+    inaccurate or fail: a solve whose residual exceeds ``1e-8 |b|`` (or that fails)
+    is repeated by an :class:`OrderedSolver`, so the solution is always that of a
+    pivoting factorisation's accuracy. On the apparatus the tangents are positive
+    definite once a Newton step is taken (the shift sees to that), and the fallback
+    is rare.
+
+    Attributes
+    ----------
+    factorisations
+        Number of solves performed (one factorisation each).
+    fallbacks
+        Solves repeated by SuperLU.
+    """
+
+    def __init__(self) -> None:
+        self.factorisations = 0
+        self.fallbacks = 0
+        self._lu = OrderedSolver()
+        self._ldl = None
+        self._key = None      # (indptr, indices) of the pattern the symbolic analysis is of
+        self._upper = None    # (positions of the upper triangle in A's data, its indices, its indptr)
+
+    def _same_pattern(self, A: sp.csc_matrix) -> bool:
+        if self._key is None:
+            return False
+        indptr, indices = self._key
+        return (A.indices is indices or (A.indices.shape == indices.shape and np.array_equal(A.indptr, indptr)
+                                         and np.array_equal(A.indices, indices)))
+
+    def _upper_part(self, A: sp.csc_matrix) -> sp.csc_matrix:
+        """The upper triangle of ``A`` (through the map of its pattern)."""
+        keep, indices, indptr = self._upper
+        return sp.csc_matrix((A.data[keep], indices, indptr), shape=A.shape)
+
+    def _analyse(self, A: sp.csc_matrix) -> None:
+        rows = A.indices
+        cols = np.repeat(np.arange(A.shape[1]), np.diff(A.indptr))
+        keep = np.flatnonzero(rows <= cols)
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(cols[keep], minlength=A.shape[1]))])
+        self._ldl, self._key = None, None
+        self._upper = (keep, rows[keep], indptr)
+        self._ldl = qdldl.Solver(self._upper_part(A), upper=True)   # raises on a zero pivot
+        self._key = (A.indptr, A.indices)
+
+    def solve(self, A: sp.spmatrix, b: np.ndarray) -> Optional[np.ndarray]:
+        """Solve ``A x = b`` (``A`` symmetric sparse, CSR used without conversion).
+
+        Returns the LDL^T's solution when it meets ``|A x - b| <= 1e-8 |b|`` (a singular but
+        consistent system included), else SuperLU's, ``None`` if SuperLU finds ``A`` singular.
+        """
+        A = _as_csc(A)
+        self.factorisations += 1
+        if not A.has_sorted_indices:
+            A = A.sorted_indices()
+        x = None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")   # overflow in an unpivoted factorisation: checked below
+            try:
+                if self._same_pattern(A):
+                    self._ldl.update(self._upper_part(A), upper=True)
+                else:
+                    self._analyse(A)
+                x = self._ldl.solve(b)
+            except (RuntimeError, ValueError):   # a zero pivot, or a pattern QDLDL cannot take
+                pass
+        if x is not None and np.all(np.isfinite(x)) and np.linalg.norm(A @ x - b) <= 1e-8 * np.linalg.norm(b):
+            return x
+        self.fallbacks += 1
+        return self._lu.solve(A, b)
+
+
+class LinearSolver(Protocol):
+    """What :func:`fem.newton.minimize` needs of a linear solver."""
+
+    factorisations: int
+
+    def solve(self, A: sp.spmatrix, b: np.ndarray) -> Optional[np.ndarray]:
+        ...
+
+
+#: the solvers ``fem.solver.linear_solver`` names
+SOLVERS = {"ldl": LDLSolver, "superlu": OrderedSolver}
+
+
+def linear_solver(name: str = "ldl") -> Union[LDLSolver, OrderedSolver]:
+    """A new solver of the kind ``name`` (a key of :data:`SOLVERS`)."""
+    return SOLVERS[name]()

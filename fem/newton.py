@@ -31,7 +31,7 @@ from typing import Callable, Optional
 import numpy as np
 import scipy.sparse as sp
 
-from .linear import OrderedSolver, factorise
+from .linear import LinearSolver, factorise
 
 __all__ = ["NewtonReport", "minimize"]
 
@@ -108,7 +108,7 @@ def _stalled(norms: list, window: int) -> bool:
     return min(norms[-window:]) > 0.5 * min(norms[:-window])
 
 
-def _solve(A, b: np.ndarray, linear_solver: Optional[OrderedSolver]) -> np.ndarray:
+def _solve(A, b: np.ndarray, linear_solver: Optional[LinearSolver]) -> np.ndarray:
     """``A^-1 b`` (NaN where the matrix is singular)."""
     if linear_solver is not None:
         dx = linear_solver.solve(A, b)
@@ -140,7 +140,7 @@ def minimize(energy_residual_tangent: EnergyResidualTangent, x0: np.ndarray, *, 
              max_iter: int = 50, max_backtracks: int = 12,
              energy: Optional[Callable[[np.ndarray], float]] = None,
              max_step: float = np.inf, damp_short_steps: bool = False, initial_shift: float = 0.0,
-             damping: float = 1e-6, linear_solver: Optional[OrderedSolver] = None,
+             damping: float = 1e-6, linear_solver: Optional[LinearSolver] = None,
              stall_iterations: int = 0,
              retract: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None) -> NewtonReport:
     """Newton's method on a potential: descent directions, energy line search, adaptive shift.

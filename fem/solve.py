@@ -41,8 +41,8 @@ What makes the posture ramp robust and cheap (the measured history is in docs/va
   flaps, band edges lifting off) would otherwise make full steps overshoot.
 * The contact penalty is smoothed at zero gap (:mod:`fem.contact`) so that grazing
   nodes do not chatter.
-* Per iteration: SuperLU in symmetric mode with a reused minimum-degree ordering
-  (:class:`fem.linear.OrderedSolver`), spring/contact/guide blocks added into the
+* Per iteration: an LDL^T factorisation with its symbolic analysis reused
+  (``solver.linear_solver``, :mod:`fem.linear`), spring/contact/guide blocks added into the
   solid's CSR data (one pattern, no sparse additions), and energy-only line-search
   trials (:func:`fem.model.potential_energy`).
 * Optionally (``solver.retract_steps``) each Newton step is retracted onto the bones
@@ -62,7 +62,7 @@ from cosim.core.anatomy import joint_axes, segment_poses
 from .cache import Recent
 from .contact import axis_offset
 from .model import FEModel, Potential, potential, potential_energy, tendon_load_vector
-from .linear import OrderedSolver
+from .linear import LinearSolver, linear_solver
 from .newton import minimize
 
 __all__ = ["StepRecord", "FESolution", "WarmGuess", "solve_posture", "kinematic_guess", "warm_guess"]
@@ -308,7 +308,7 @@ def kinematic_guess(model: FEModel, posture: dict) -> np.ndarray:
 
 
 def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: FESolution,
-          describe, solver: OrderedSolver | None = None,
+          describe, solver: LinearSolver | None = None,
           end_guesses: tuple = (), initial_shift: float = 0.0) -> tuple[np.ndarray, bool, str]:
     """Take ``state_at(fraction) -> (posture, load)`` from fraction 0 to 1 adaptively.
 
@@ -328,7 +328,7 @@ def _ramp(model: FEModel, u: np.ndarray, state_at, phase: str, steps: int, out: 
     cfg = model.config.solver
     done, delta, cuts, failures = 0.0, 1.0 / steps, 0, 0
     posture0, _ = state_at(0.0)
-    solver = solver if solver is not None else OrderedSolver()
+    solver = solver if solver is not None else linear_solver(cfg.linear_solver)
     history = [(0.0, _pull(model, u, _skin(model, posture0)))]
     while done < 1.0 - 1e-12:
         target = min(1.0, done + delta)
@@ -429,13 +429,13 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
         if unloaded.posture != dict(posture) or unloaded.u_unloaded is None:
             raise ValueError("the reused unloaded state is of another posture")
         return _force_ramp(model, dict(posture), tendon_forces, np.array(unloaded.u_unloaded, float),
-                           OrderedSolver(), reused=True, warm=warm)
+                           linear_solver(model.config.solver.linear_solver), reused=True, warm=warm)
     if warm is not None:  # a deviation at rest is a displacement (the frames are the identity there)
         u0 = np.zeros(model.ndofs)
         u0[model.dofs] = warm.unloaded
     u = np.zeros(model.ndofs) if u0 is None else np.array(u0, float)
     zero = np.zeros(model.ndofs)
-    solver = OrderedSolver()  # one fill-reducing ordering for every Newton step of this solve
+    solver = linear_solver(model.config.solver.linear_solver)  # one symbolic analysis for every Newton step
     out = FESolution(posture=dict(posture), tendon_forces=dict(tendon_forces), u_unloaded=u,
                      u_loaded=u, converged=False, message="")
     at = lambda f: {j: f * a for j, a in posture.items()}  # noqa: E731

@@ -27,7 +27,7 @@ from fem.forms import (
     svk_residual,
     svk_tangent,
 )
-from fem.linear import OrderedSolver, factorise
+from fem.linear import LDLSolver, OrderedSolver, factorise, linear_solver
 from fem.newton import minimize
 
 L, W, H = 20e-3, 4e-3, 1e-3  # strip length, width, thickness (m)
@@ -336,19 +336,53 @@ def test_minimize_prescribed_displacement_converges():
 # Sparse LU (fem.linear)
 # ---------------------------------------------------------------------------
 
-def test_ordered_solver_reuses_the_ordering_and_matches_a_direct_solve():
+def _strip_tangents(seed: int, count: int = 3):
+    """``count`` tangents of one pattern (CSR, the strip's free dofs) and a right-hand side."""
     mesh, basis = _strip(nx=4, ny=2, nz=1)
     lam, mu = lame(E_Y, NU)
     free = np.setdiff1d(np.arange(basis.N), _strip_supports(mesh, basis))
-    rng = np.random.default_rng(3)
-    solver = OrderedSolver()
-    for k in range(3):   # three tangents of one pattern: the ordering of the first is reused
-        K = assemble_svk(basis, 1e-4 * rng.standard_normal(basis.N), lam, mu)[2][free][:, free]
-        b = rng.standard_normal(free.size)
+    rng = np.random.default_rng(seed)
+    tangents = [assemble_svk(basis, 1e-4 * rng.standard_normal(basis.N), lam, mu)[2][free][:, free].tocsr()
+                for _ in range(count)]
+    return tangents, rng.standard_normal(free.size)
+
+
+@pytest.mark.parametrize("kind", [OrderedSolver, LDLSolver])
+def test_linear_solvers_reuse_their_analysis_and_match_a_direct_solve(kind):
+    tangents, b = _strip_tangents(3)
+    solver = kind()
+    for K in tangents:   # three tangents of one pattern: the ordering (analysis) of the first is reused
         x = solver.solve(K, b)
         assert np.linalg.norm(K @ x - b) <= 1e-9 * np.linalg.norm(b)
         np.testing.assert_allclose(x, factorise(K).solve(b), rtol=1e-8, atol=1e-12 * np.abs(x).max())
     assert solver.factorisations == 3
+
+
+def test_ldl_solver_gives_the_bits_of_a_fresh_analysis_and_falls_back_where_a_pivot_vanishes():
+    tangents, b = _strip_tangents(4)
+    solver = LDLSolver()
+    for K in tangents:
+        solver.solve(K, b)
+    assert (solver.factorisations, solver.fallbacks) == (3, 0)
+    assert np.array_equal(solver.solve(tangents[1], b), LDLSolver().solve(tangents[1], b))  # bits of a fresh analysis
+    # an unpivoted LDL^T of an indefinite matrix is kept when accurate (it is the solution) ...
+    K = tangents[2].copy()
+    K.setdiag(K.diagonal() - 0.5 * np.median(K.diagonal()))
+    x = solver.solve(K, b)
+    assert np.linalg.norm(K @ x - b) <= 1e-9 * np.linalg.norm(b)
+    # ... and SuperLU answers where a pivot vanishes, in the analysis or in a later factorisation
+    def two(a, c):   # [[a, 1], [1, c]] with its diagonal stored
+        return sp.csr_matrix((np.array([a, 1.0, 1.0, c]), np.array([0, 1, 0, 1]), np.array([0, 2, 4])), shape=(2, 2))
+    small = LDLSolver()
+    np.testing.assert_allclose(small.solve(two(2.0, 2.0), np.ones(2)), [1 / 3, 1 / 3], rtol=1e-15)
+    np.testing.assert_allclose(small.solve(two(0.0, 0.0), np.ones(2)), [1.0, 1.0], rtol=1e-15)
+    assert (small.factorisations, small.fallbacks) == (2, 1)
+    np.testing.assert_allclose(small.solve(two(2.0, 2.0), np.ones(2)), [1 / 3, 1 / 3], rtol=1e-15)
+    assert small.fallbacks == 1   # the analysis of the pattern survived the failure
+    fresh = LDLSolver()
+    np.testing.assert_allclose(fresh.solve(two(0.0, 0.0), np.ones(2)), [1.0, 1.0], rtol=1e-15)
+    assert fresh.fallbacks == 1
+    assert type(linear_solver("superlu")) is OrderedSolver and type(linear_solver()) is LDLSolver
 
 
 def test_singular_matrices_give_none():
@@ -359,3 +393,11 @@ def test_singular_matrices_give_none():
     solver = OrderedSolver()   # the singular matrix with the ordering of a regular one of its pattern
     np.testing.assert_allclose(solver.solve(regular, np.ones(2)), [1 / 3, 1 / 3], rtol=1e-15)
     assert solver.solve(singular, np.ones(2)) is None
+    # the LDL^T returns a solution where one exists (it meets the residual check), else SuperLU's None
+    inconsistent = np.array([1.0, 0.0])
+    assert LDLSolver().solve(singular, inconsistent) is None
+    ldl = LDLSolver()
+    np.testing.assert_allclose(ldl.solve(regular, np.ones(2)), [1 / 3, 1 / 3], rtol=1e-15)
+    assert ldl.solve(singular, inconsistent) is None
+    x = ldl.solve(singular, np.ones(2))
+    np.testing.assert_allclose(singular @ x, np.ones(2), rtol=1e-15)

@@ -230,18 +230,20 @@ def test_retracted_steps_reach_the_same_equilibrium():
 def test_models_of_one_mesh_share_the_tangent_pattern_and_its_ordering(monkeypatch):
     """A sweep builds one model per case: the sparsity pattern and SuperLU's fill-reducing ordering
     depend on the mesh alone, so the second model of the mesh neither assembles the pattern nor
-    orders it again, and its solution is the one it gets without the caches, bit for bit."""
+    orders it again, and its solution is the one it gets without the caches, bit for bit (with
+    SuperLU chosen; the LDL^T's analysis is per solve: the next test)."""
     import fem.linear
     import fem.model
     from fem.solve import solve_posture
-    first = _model(None, "fem.mesh.size_mm=3.1")     # a mesh no other test builds: nothing cached yet
+    lu = "fem.solver.linear_solver=superlu"
+    first = _model(None, "fem.mesh.size_mm=3.1", lu)     # a mesh no other test builds: nothing cached yet
     solve_posture(first, MILD, {"EDC": 5.0})
     calls = {"order": 0, "pattern": 0}
     factorise, assemble = fem.linear.factorise, fem.model.assemble_svk
     monkeypatch.setattr(fem.linear, "factorise", lambda A: calls.__setitem__("order", calls["order"] + 1) or factorise(A))
     monkeypatch.setattr(fem.model, "assemble_svk",
                         lambda *a, **k: calls.__setitem__("pattern", calls["pattern"] + 1) or assemble(*a, **k))
-    stiffer = _model(None, "fem.mesh.size_mm=3.1", "fem.regions.lateral_bands.modulus_MPa=120")
+    stiffer = _model(None, "fem.mesh.size_mm=3.1", "fem.regions.lateral_bands.modulus_MPa=120", lu)
     shared = solve_posture(stiffer, MILD, {"EDC": 5.0})
     assert calls == {"order": 0, "pattern": 0}
     fem.linear._ORDERINGS.clear()
@@ -250,3 +252,20 @@ def test_models_of_one_mesh_share_the_tangent_pattern_and_its_ordering(monkeypat
     assert calls["order"] == 1 and calls["pattern"] == 1
     assert shared.converged and own.converged
     assert np.array_equal(shared.u_loaded, own.u_loaded)
+
+
+def test_the_ldl_solve_is_the_superlu_solve_and_does_not_depend_on_earlier_solves():
+    """The default LDL^T factorisation (fem.solver.linear_solver: ldl) reaches SuperLU's equilibrium
+    in as many Newton iterations, and a solve gives the same bits whether or not another ran before."""
+    from fem.solve import solve_posture
+    ldl, lu = _model(), _model(None, "fem.solver.linear_solver=superlu")
+    assert ldl.config.solver.linear_solver == "ldl"
+    first = solve_posture(ldl, MILD, {"EDC": 5.0})
+    solve_posture(ldl, {"mcp": np.radians(10.0)}, {"EDC": 3.0})
+    again = solve_posture(ldl, MILD, {"EDC": 5.0})
+    ref = solve_posture(lu, MILD, {"EDC": 5.0})
+    assert first.converged and ref.converged
+    assert np.array_equal(first.u_loaded, again.u_loaded)
+    assert first.newton_iterations == ref.newton_iterations
+    scale = np.abs(ref.u_loaded).max()
+    np.testing.assert_allclose(first.u_loaded, ref.u_loaded, rtol=0, atol=1e-7 * scale)
