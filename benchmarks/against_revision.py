@@ -64,18 +64,22 @@ def _numbers(value, path: str = "") -> dict[str, float]:
 
 
 def _results(out: str) -> dict[str, float]:
-    """A run's summary, or a sweep's case results by where the case sits in the sweep (its labels:
-    a case id hashes the whole config, so a new config key with its default renames every case)."""
-    cases = sorted(glob.glob(os.path.join(out, "cases", "*.json")))
-    if cases:
+    """A sweep's case results by where the case sits in the sweep (its labels: a case id hashes
+    the whole config, so a new config key with its default renames every case), or a run's
+    summary and its case records (``cases/NAME.json``, by name)."""
+    records = {os.path.splitext(os.path.basename(p))[0]: json.load(open(p))
+               for p in sorted(glob.glob(os.path.join(out, "cases", "*.json")))}
+    if any("results" in r for r in records.values()):   # a sweep's
         merged = {}
-        for path in cases:
-            record = json.load(open(path))
+        for record in records.values():
             labels = record.get("labels")
             where = ",".join(f"{k}={v}" for k, v in sorted(labels.items())) if labels else record["id"]
             merged.update(_numbers(record.get("results", {}), where))
         return merged
-    return _numbers(json.load(open(os.path.join(out, "summary.json"))))
+    merged = _numbers(json.load(open(os.path.join(out, "summary.json"))))
+    for name, record in records.items():
+        merged.update(_numbers(record, name))
+    return merged
 
 
 def _family(key: str) -> str:
