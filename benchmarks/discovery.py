@@ -46,7 +46,7 @@ postures, MCP 60 held out), base parameters the central-band and lateral-band
 moduli, 3 seeds by default. Cost with 2 workers (2 cores): quick about 1 min in
 all, full mbd 30-45 s per dataset (about 190 study runs, the movements the costly
 ones), fe quick (strains alone) about 4 min per dataset, fe with the cosimulated grid
-4.3-10.4 min per dataset (FE points continue from the anchor's and each other's solutions,
+4.3-9 min per dataset (FE points continue from the anchor's and each other's solutions,
 :mod:`cosim.discovery.evaluate`).
 ``--grid-only``: the mbd layer's grid alone at every seed and noise level (about 10 s per
 dataset). ``--only GLOB`` runs a subset of the datasets (by id) of the same plan.

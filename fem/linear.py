@@ -200,9 +200,9 @@ class LDLSolver:
     factorisation gives. Without pivoting an LDL^T of an indefinite matrix may be
     inaccurate or fail: a solve whose residual exceeds ``1e-8 |b|`` (or that fails)
     is repeated by an :class:`OrderedSolver`, so the solution is always that of a
-    pivoting factorisation's accuracy. On the apparatus the tangents are positive
-    definite once a Newton step is taken (the shift sees to that), and the fallback
-    is rare.
+    pivoting factorisation's accuracy. The Newton tangents of the apparatus are
+    positive definite or nearly so, and the fallback is rare (none in the solves of
+    the strain postures).
 
     Attributes
     ----------
