@@ -63,11 +63,17 @@ def _numbers(value, path: str = "") -> dict[str, float]:
     return {}
 
 
+def _load(path: str):
+    """The JSON value in the file ``path``."""
+    with open(path) as fh:
+        return json.load(fh)
+
+
 def _results(out: str) -> dict[str, float]:
     """A sweep's case results by where the case sits in the sweep (its labels: a case id hashes
     the whole config, so a new config key with its default renames every case), or a run's
     summary and its case records (``cases/NAME.json``, by name)."""
-    records = {os.path.splitext(os.path.basename(p))[0]: json.load(open(p))
+    records = {os.path.splitext(os.path.basename(p))[0]: _load(p)
                for p in sorted(glob.glob(os.path.join(out, "cases", "*.json")))}
     if any("results" in r for r in records.values()):   # a sweep's
         merged = {}
@@ -76,7 +82,7 @@ def _results(out: str) -> dict[str, float]:
             where = ",".join(f"{k}={v}" for k, v in sorted(labels.items())) if labels else record["id"]
             merged.update(_numbers(record.get("results", {}), where))
         return merged
-    merged = _numbers(json.load(open(os.path.join(out, "summary.json"))))
+    merged = _numbers(_load(os.path.join(out, "summary.json")))
     for name, record in records.items():
         merged.update(_numbers(record, name))
     return merged
@@ -109,7 +115,7 @@ def main(argv=None) -> int:
                 for k in range(args.repeat):
                     out = os.path.join(tmp, f"out_{len(times)}_{k}")
                     best = min(best, _cosim(source, command, out))
-                    summary = json.load(open(os.path.join(out, "summary.json")))
+                    summary = _load(os.path.join(out, "summary.json"))
                     recorded = min(recorded, float(summary.get("wall_time_s", math.nan)))
                 times[name], summaries[name], results[name] = best, recorded, _results(out)
                 print(f"{name:<24} {best:8.1f} s wall ({recorded:.1f} s in summary.json)", flush=True)
@@ -123,7 +129,7 @@ def main(argv=None) -> int:
     print(f"{len(shared)} numbers compared ({len(set(ours) ^ set(theirs))} only on one side)")
     if not shared:
         print("  nothing to compare: the two runs share no result (a sweep's cases are matched by"
-              " their labels, a run's by its summary keys)")
+              " their labels, a run's by its summary's and case records' keys)")
     worst: dict[str, tuple[float, str]] = {}
     for key in shared:
         d = abs(ours[key] - theirs[key])

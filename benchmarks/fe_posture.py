@@ -11,10 +11,11 @@ Jadelis et al. 2023, then the ratio peer / ours of iterations and CPU time and t
 strain differences. ``cpu_s`` is the process CPU time of the solve: on a shared machine
 it shows the cost without the time spent waiting for a core.
 
-Then the linear algebra on the tangent of the last loaded state: one SuperLU
-factorisation (fem.linear.factorise), one with the reused ordering
-(fem.linear.OrderedSolver), one LDL^T with the reused analysis (fem.linear.LDLSolver, the
-default), and, when installed, PARDISO (pypardiso) and CHOLMOD (scikit-sparse), neither of
+Then how many Newton solves the LDL^T handed to SuperLU, and the linear algebra on the
+tangent of the last loaded state: one SuperLU factorisation (fem.linear.factorise), one
+solve with the reused ordering (fem.linear.OrderedSolver), one with the reused analysis of
+the LDL^T (fem.linear.LDLSolver, the default: its upper-triangle extraction and residual
+check included), and, when installed, PARDISO (pypardiso) and CHOLMOD (scikit-sparse), neither of
 which the project depends on.
 
 Run from the repository root::
@@ -67,6 +68,8 @@ def linear_solver_times(K) -> dict:
     ldl = LDLSolver()
     ldl.solve(K, b)
     out["ldl_reused_analysis"] = _best(lambda: ldl.solve(K, b))
+    if ldl.fallbacks:   # then SuperLU was timed as well
+        out["ldl_reused_analysis_fallbacks"] = ldl.fallbacks
     try:
         import scipy.sparse as sp
         from pypardiso import PyPardisoSolver
@@ -118,19 +121,21 @@ def main(argv=None) -> int:
         models[name] = build_fe_model(cfg.anatomy, cfg.fem)
     model = next(iter(models.values()))
     print(f"model: {model.mesh.hexes.shape[0]} hexes, {model.ndofs} dofs; OPENBLAS_NUM_THREADS="
-          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}; {args.peer} = {' '.join(PEERS[args.peer])}")
+          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}"
+          + "".join(f"; {name} = {' '.join(PEERS[name])}" for name in variants if name in PEERS))
     forces = dict(cfg.study.tendon_forces)
     chosen = [int(i) - 1 for i in args.postures.split(",") if i] or range(len(cfg.study.postures))
     cols = "".join(f" {n[:4] + '_' + c:>10}" for n in variants for c in ("it", "cpu_s", "wall_s", "CS%", "TS%"))
     print(f"{'posture':<10}{cols}" + (f" {'it_ratio':>8} {'cpu_ratio':>9} {'dCS%':>9} {'dTS%':>9}"
                                       if len(variants) == 2 else ""))
-    last = None
+    last, fallbacks = None, dict.fromkeys(variants, 0)
     for i in chosen:
         named = cfg.study.postures[i]
         row, res = f"{named.name:<10}", {}
         for name, m in models.items():
             sol, wall, cpu, s = _solve(m, dict(named.posture), forces)
             res[name] = (sol, cpu, s)
+            fallbacks[name] += sol.linear_fallbacks
             flag = "" if sol.converged else "!"
             row += (f" {str(sol.newton_iterations) + flag:>10} {cpu:10.2f} {wall:10.2f} {s['CS']:10.6f}"
                     f" {s['TS']:10.6f}")
@@ -140,9 +145,11 @@ def main(argv=None) -> int:
             row += (f" {sp_.newton_iterations / max(so.newton_iterations, 1):8.2f} {cp / max(co, 1e-9):9.2f}"
                     f" {s_o['CS'] - s_p['CS']:9.2e} {s_o['TS'] - s_p['TS']:9.2e}")
         print(row, flush=True)
+    for name in variants:
+        print(f"{name}: {fallbacks[name]} of the Newton solves handed by the LDL^T to SuperLU")
     m, sol = last
     K = potential(m, sol.u_loaded, sol.posture, tendon_load_vector(m, forces)).tangent
-    print("one factorisation of the loaded tangent (CPU s): " +
+    print("one solve of the loaded tangent, factorisation included (CPU s): " +
           ", ".join(f"{k} {v:.4f}" for k, v in linear_solver_times(K).items()))
     return 0
 

@@ -73,7 +73,8 @@ def node_estimate(anatomy, fem_cfg: FemConfig) -> int:
 def memory_estimate(nodes: int, layers: int = 1) -> float:
     """Memory [bytes] of one Newton solve of a mesh of ``nodes`` nodes.
 
-    The sparse LU (SuperLU, minimum-degree ordering) holds about ``8.6 log2(n)``
+    The sparse LU (SuperLU, minimum-degree ordering: the fallback of the LDL^T, which
+    holds about half as much) holds about ``8.6 log2(n)``
     nonzeros per dof on the apparatus (667 000 for the 6156 dofs of the 1.5 mm mesh),
     the tangent about 47 per dof and the element kernels 24 x 24 values per element,
     each about ten times over in assembly temporaries; 16 bytes per sparse nonzero

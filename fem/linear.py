@@ -10,8 +10,8 @@ sparsity pattern. Two solvers share one interface (``solve(A, b)``, a
   Banjac, the factorisation of the OSQP solver), whose AMD ordering and elimination
   tree are computed at the first solve of a pattern and reused; each later solve
   is a numeric factorisation only, half the time of SuperLU's on the apparatus.
-  It does not pivot, so a tangent it cannot factorise accurately (indefinite,
-  far from equilibrium) is handed to SuperLU.
+  It does not pivot: a solve whose residual check fails (a zero pivot, or growth
+  in an indefinite tangent) is repeated by SuperLU.
 * :class:`OrderedSolver` (``superlu``): :func:`factorise`, SuperLU tuned for
   such matrices (symmetric mode, minimum-degree ordering of A^T + A, relaxed
   diagonal pivoting), with that fill-reducing ordering computed once per
@@ -108,6 +108,17 @@ def _ordering(A: sp.csc_matrix) -> tuple | None:
 _ORDERINGS = Recent(4)
 
 
+def _pattern_key(A: sp.csc_matrix) -> tuple[np.ndarray, np.ndarray]:
+    """Copies of ``A``'s index arrays (indptr, indices): what a solver's analysis is of."""
+    return A.indptr.copy(), A.indices.copy()
+
+
+def _has_pattern(A: sp.csc_matrix, key: tuple | None) -> bool:
+    """Whether ``A`` (sorted indices) has the pattern ``key`` of :func:`_pattern_key`."""
+    return (key is not None and A.indptr.shape == key[0].shape and A.indices.shape == key[1].shape
+            and np.array_equal(A.indptr, key[0]) and np.array_equal(A.indices, key[1]))
+
+
 def _as_csc(A: sp.spmatrix) -> sp.csc_matrix:
     """``A`` (symmetric) as CSC: the CSR arrays of A are the CSC arrays of A^T = A (no conversion)."""
     if sp.isspmatrix_csr(A) or getattr(A, "format", "") == "csr":
@@ -135,14 +146,18 @@ class OrderedSolver:
     ----------
     factorisations
         Number of factorisations performed (one per :meth:`solve`).
+    fallbacks
+        Always 0 (the interface of :class:`LDLSolver`).
     """
+
+    fallbacks = 0
 
     def __init__(self) -> None:
         self.factorisations = 0
         self._key = None
 
     def _keep(self, A: sp.csc_matrix, ordering: tuple) -> None:
-        self._key = (A.indptr, A.indices)   # the caller's arrays: later matrices often share them
+        self._key = _pattern_key(A)
         self._perm, self._map, self._pattern = ordering
 
     def solve(self, A: sp.spmatrix, b: np.ndarray) -> Optional[np.ndarray]:
@@ -162,14 +177,9 @@ class OrderedSolver:
         """
         A = _as_csc(A)
         self.factorisations += 1
-        same = self._key is not None and A.indices is self._key[1]
-        if not same:
-            if not A.has_sorted_indices:
-                A = A.sorted_indices()
-            same = (self._key is not None and A.indptr.shape == self._key[0].shape
-                    and A.indices.shape == self._key[1].shape and np.array_equal(A.indptr, self._key[0])
-                    and np.array_equal(A.indices, self._key[1]))
-        if not same:
+        if not A.has_sorted_indices:
+            A = A.sorted_indices()
+        if not _has_pattern(A, self._key):
             key = _fingerprint(A)
             ordering = _ORDERINGS.get(key)   # the pattern of another solver's matrices (same mesh)
             if ordering is None:
@@ -197,12 +207,15 @@ class LDLSolver:
     The first solve of a pattern computes QDLDL's symbolic analysis (AMD ordering
     of the upper triangle, elimination tree); later solves of the same pattern only
     factorise numerically (``qdldl.Solver.update``), which gives the bits a fresh
-    factorisation gives. Without pivoting an LDL^T of an indefinite matrix may be
-    inaccurate or fail: a solve whose residual exceeds ``1e-8 |b|`` (or that fails)
-    is repeated by an :class:`OrderedSolver`, so the solution is always that of a
-    pivoting factorisation's accuracy. The Newton tangents of the apparatus are
-    positive definite or nearly so, and the fallback is rare (none in the solves of
-    the strain postures).
+    analysis gives. Without pivoting an LDL^T of an indefinite matrix may be
+    inaccurate, and QDLDL's refactorisation does not report a zero pivot: every
+    solution is therefore checked, and one whose residual exceeds ``1e-8 |b|`` (or
+    whose factorisation failed) is repeated by an :class:`OrderedSolver`. A singular
+    but consistent system may thus be answered with one of its solutions, where a
+    fresh analysis (which does report the zero pivot) hands it to SuperLU. The Newton
+    tangents of the apparatus are positive definite or nearly so: ``fallbacks`` counts
+    the repeated solves (``FESolution.linear_fallbacks``; none in the strain postures,
+    ``python benchmarks/fe_posture.py``).
 
     Attributes
     ----------
@@ -220,33 +233,27 @@ class LDLSolver:
         self._key = None      # (indptr, indices) of the pattern the symbolic analysis is of
         self._upper = None    # (positions of the upper triangle in A's data, its indices, its indptr)
 
-    def _same_pattern(self, A: sp.csc_matrix) -> bool:
-        if self._key is None:
-            return False
-        indptr, indices = self._key
-        return (A.indices is indices or (A.indices.shape == indices.shape and np.array_equal(A.indptr, indptr)
-                                         and np.array_equal(A.indices, indices)))
-
     def _upper_part(self, A: sp.csc_matrix) -> sp.csc_matrix:
         """The upper triangle of ``A`` (through the map of its pattern)."""
         keep, indices, indptr = self._upper
         return sp.csc_matrix((A.data[keep], indices, indptr), shape=A.shape)
 
     def _analyse(self, A: sp.csc_matrix) -> None:
+        """QDLDL's symbolic analysis (and a first factorisation) of ``A``'s pattern; raises on a zero pivot."""
         rows = A.indices
         cols = np.repeat(np.arange(A.shape[1]), np.diff(A.indptr))
         keep = np.flatnonzero(rows <= cols)
         indptr = np.concatenate([[0], np.cumsum(np.bincount(cols[keep], minlength=A.shape[1]))])
         self._ldl, self._key = None, None
         self._upper = (keep, rows[keep], indptr)
-        self._ldl = qdldl.Solver(self._upper_part(A), upper=True)   # raises on a zero pivot
-        self._key = (A.indptr, A.indices)
+        self._ldl = qdldl.Solver(self._upper_part(A), upper=True)
+        self._key = _pattern_key(A)
 
     def solve(self, A: sp.spmatrix, b: np.ndarray) -> Optional[np.ndarray]:
         """Solve ``A x = b`` (``A`` symmetric sparse, CSR used without conversion).
 
-        Returns the LDL^T's solution when it meets ``|A x - b| <= 1e-8 |b|`` (a singular but
-        consistent system included), else SuperLU's, ``None`` if SuperLU finds ``A`` singular.
+        Returns the LDL^T's solution when it meets ``|A x - b| <= 1e-8 |b|``, else SuperLU's
+        (``None`` if SuperLU finds ``A`` singular).
         """
         A = _as_csc(A)
         self.factorisations += 1
@@ -256,12 +263,12 @@ class LDLSolver:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")   # overflow in an unpivoted factorisation: checked below
             try:
-                if self._same_pattern(A):
+                if _has_pattern(A, self._key):
                     self._ldl.update(self._upper_part(A), upper=True)
                 else:
                     self._analyse(A)
                 x = self._ldl.solve(b)
-            except (RuntimeError, ValueError):   # a zero pivot, or a pattern QDLDL cannot take
+            except (RuntimeError, ValueError):   # a zero pivot in the analysis, or a pattern QDLDL cannot take
                 pass
         if x is not None and np.all(np.isfinite(x)) and np.linalg.norm(A @ x - b) <= 1e-8 * np.linalg.norm(b):
             return x
@@ -273,6 +280,7 @@ class LinearSolver(Protocol):
     """What :func:`fem.newton.minimize` needs of a linear solver."""
 
     factorisations: int
+    fallbacks: int
 
     def solve(self, A: sp.spmatrix, b: np.ndarray) -> Optional[np.ndarray]:
         ...

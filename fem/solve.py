@@ -89,6 +89,7 @@ class FESolution:
     message: str
     steps: list = field(default_factory=list)
     snapshots: list = field(default_factory=list)   # (phase, fraction, u) per accepted step
+    linear_fallbacks: int = 0   # Newton solves the LDL^T handed to SuperLU (fem.linear.LDLSolver)
 
     @property
     def newton_iterations(self) -> int:
@@ -448,7 +449,7 @@ def solve_posture(model: FEModel, posture: dict, tendon_forces: dict,
                        initial_shift=cfg.warm_initial_shift if warm is not None else cfg.initial_shift)
     out.u_unloaded = u
     if not ok:
-        out.message = msg
+        out.message, out.linear_fallbacks = msg, solver.fallbacks
         return out
     return _force_ramp(model, posture, tendon_forces, u, solver, out=out, warm=warm)
 
@@ -492,5 +493,6 @@ def _force_ramp(model: FEModel, posture: dict, tendon_forces: dict, u: np.ndarra
                            _loaded_guesses(model, posture, u, warm))
     out.u_loaded = u
     out.converged = ok
+    out.linear_fallbacks = solver.fallbacks
     out.message = (msg or "converged") + (" (posture ramp reused)" if reused else "")
     return out

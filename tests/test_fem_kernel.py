@@ -358,18 +358,32 @@ def test_linear_solvers_reuse_their_analysis_and_match_a_direct_solve(kind):
     assert solver.factorisations == 3
 
 
-def test_ldl_solver_gives_the_bits_of_a_fresh_analysis_and_falls_back_where_a_pivot_vanishes():
+def test_ldl_solver_gives_the_bits_of_a_fresh_analysis_and_falls_back_where_a_pivot_vanishes(monkeypatch):
+    import fem.linear
+    analyses = []
+
+    class Counted(fem.linear.qdldl.Solver):   # counts QDLDL's symbolic analyses
+        def __init__(self, *args, **kwargs):
+            analyses.append(1)
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(fem.linear.qdldl, "Solver", Counted)
     tangents, b = _strip_tangents(4)
     solver = LDLSolver()
     for K in tangents:
         solver.solve(K, b)
-    assert (solver.factorisations, solver.fallbacks) == (3, 0)
+    assert (solver.factorisations, solver.fallbacks, len(analyses)) == (3, 0, 1)   # one analysis, reused
     assert np.array_equal(solver.solve(tangents[1], b), LDLSolver().solve(tangents[1], b))  # bits of a fresh analysis
+    # another pattern (one dof less) on the same solver: analysed anew (the fresh solver above was the second)
+    smaller = tangents[0][:-1, :-1].tocsr()
+    x = solver.solve(smaller, b[:-1])
+    assert len(analyses) == 3 and np.linalg.norm(smaller @ x - b[:-1]) <= 1e-9 * np.linalg.norm(b)
     # an unpivoted LDL^T of an indefinite matrix is kept when accurate (it is the solution) ...
     K = tangents[2].copy()
     K.setdiag(K.diagonal() - 0.5 * np.median(K.diagonal()))
+    assert np.min(np.linalg.eigvalsh(K.toarray())) < 0
     x = solver.solve(K, b)
-    assert np.linalg.norm(K @ x - b) <= 1e-9 * np.linalg.norm(b)
+    assert np.linalg.norm(K @ x - b) <= 1e-9 * np.linalg.norm(b) and solver.fallbacks == 0
     # ... and SuperLU answers where a pivot vanishes, in the analysis or in a later factorisation
     def two(a, c):   # [[a, 1], [1, c]] with its diagonal stored
         return sp.csr_matrix((np.array([a, 1.0, 1.0, c]), np.array([0, 1, 0, 1]), np.array([0, 2, 4])), shape=(2, 2))
@@ -393,9 +407,11 @@ def test_singular_matrices_give_none():
     solver = OrderedSolver()   # the singular matrix with the ordering of a regular one of its pattern
     np.testing.assert_allclose(solver.solve(regular, np.ones(2)), [1 / 3, 1 / 3], rtol=1e-15)
     assert solver.solve(singular, np.ones(2)) is None
-    # the LDL^T returns a solution where one exists (it meets the residual check), else SuperLU's None
+    # the LDL^T: SuperLU's None where its analysis meets the zero pivot, or where its answer fails the
+    # residual check; after a regular matrix of the pattern (the refactorisation does not report the
+    # zero pivot) a consistent singular system gets one of its solutions
     inconsistent = np.array([1.0, 0.0])
-    assert LDLSolver().solve(singular, inconsistent) is None
+    assert LDLSolver().solve(singular, np.ones(2)) is None
     ldl = LDLSolver()
     np.testing.assert_allclose(ldl.solve(regular, np.ones(2)), [1 / 3, 1 / 3], rtol=1e-15)
     assert ldl.solve(singular, inconsistent) is None

@@ -254,18 +254,22 @@ def test_models_of_one_mesh_share_the_tangent_pattern_and_its_ordering(monkeypat
     assert np.array_equal(shared.u_loaded, own.u_loaded)
 
 
-def test_the_ldl_solve_is_the_superlu_solve_and_does_not_depend_on_earlier_solves():
-    """The default LDL^T factorisation (fem.solver.linear_solver: ldl) reaches SuperLU's equilibrium
-    in as many Newton iterations, and a solve gives the same bits whether or not another ran before."""
+def test_the_ldl_solve_is_the_superlu_solve(monkeypatch):
+    """The default LDL^T factorisation (fem.solver.linear_solver: ldl) does the Newton solves, none
+    handed to SuperLU, and reaches SuperLU's equilibrium in as many Newton iterations."""
+    import fem.linear
     from fem.solve import solve_posture
+    made = []
+    monkeypatch.setattr(fem.linear, "SOLVERS", {name: (lambda cls=cls: made.append(cls()) or made[-1])
+                                               for name, cls in fem.linear.SOLVERS.items()})
     ldl, lu = _model(), _model(None, "fem.solver.linear_solver=superlu")
     assert ldl.config.solver.linear_solver == "ldl"
     first = solve_posture(ldl, MILD, {"EDC": 5.0})
-    solve_posture(ldl, {"mcp": np.radians(10.0)}, {"EDC": 3.0})
-    again = solve_posture(ldl, MILD, {"EDC": 5.0})
+    assert [type(s) for s in made] == [fem.linear.LDLSolver] and made[0].factorisations == first.newton_iterations
+    assert first.linear_fallbacks == 0
     ref = solve_posture(lu, MILD, {"EDC": 5.0})
+    assert type(made[-1]) is fem.linear.OrderedSolver
     assert first.converged and ref.converged
-    assert np.array_equal(first.u_loaded, again.u_loaded)
     assert first.newton_iterations == ref.newton_iterations
     scale = np.abs(ref.u_loaded).max()
     np.testing.assert_allclose(first.u_loaded, ref.u_loaded, rtol=0, atol=1e-7 * scale)
