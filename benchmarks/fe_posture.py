@@ -67,9 +67,9 @@ def linear_solver_times(K) -> dict:
     out["superlu_reused_ordering"] = _best(lambda: reuse.solve(K, b))
     ldl = LDLSolver()
     ldl.solve(K, b)
-    out["ldl_reused_analysis"] = _best(lambda: ldl.solve(K, b))
-    if ldl.fallbacks:   # then SuperLU was timed as well
-        out["ldl_reused_analysis_fallbacks"] = ldl.fallbacks
+    # a solve handed to SuperLU would time SuperLU as well: say so in the label
+    label = "ldl_reused_analysis" + (" (fell back to SuperLU)" if ldl.fallbacks else "")
+    out[label] = _best(lambda: ldl.solve(K, b))
     try:
         import scipy.sparse as sp
         from pypardiso import PyPardisoSolver
@@ -145,8 +145,9 @@ def main(argv=None) -> int:
             row += (f" {sp_.newton_iterations / max(so.newton_iterations, 1):8.2f} {cp / max(co, 1e-9):9.2f}"
                     f" {s_o['CS'] - s_p['CS']:9.2e} {s_o['TS'] - s_p['TS']:9.2e}")
         print(row, flush=True)
-    for name in variants:
-        print(f"{name}: {fallbacks[name]} of the Newton solves handed by the LDL^T to SuperLU")
+    for name, m in models.items():
+        if m.config.solver.linear_solver == "ldl":
+            print(f"{name}: {fallbacks[name]} of the Newton solves handed by the LDL^T to SuperLU")
     m, sol = last
     K = potential(m, sol.u_loaded, sol.posture, tendon_load_vector(m, forces)).tangent
     print("one solve of the loaded tangent, factorisation included (CPU s): " +

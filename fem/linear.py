@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import hashlib
 import warnings
-from typing import Optional, Protocol, Union
+from typing import Optional, Protocol
 
 import numpy as np
 import scipy.sparse as sp
@@ -121,9 +121,22 @@ def _has_pattern(A: sp.csc_matrix, key: tuple | None) -> bool:
 
 def _as_csc(A: sp.spmatrix) -> sp.csc_matrix:
     """``A`` (symmetric) as CSC: the CSR arrays of A are the CSC arrays of A^T = A (no conversion)."""
-    if sp.isspmatrix_csr(A) or getattr(A, "format", "") == "csr":
+    if getattr(A, "format", "") == "csr":
         return sp.csc_matrix((A.data, A.indices, A.indptr), shape=A.shape)
     return sp.csc_matrix(A)
+
+
+def _prepared(A: sp.spmatrix, key: tuple | None) -> tuple[sp.csc_matrix, bool]:
+    """``A`` as CSC with sorted indices, and whether it has the (sorted) pattern ``key``.
+
+    A matrix of the kept pattern is sorted already, so the sort check, which costs more
+    than the comparison, is only made for a matrix of another pattern."""
+    A = _as_csc(A)
+    if _has_pattern(A, key):
+        return A, True
+    if not A.has_sorted_indices:
+        A = A.sorted_indices()
+    return A, _has_pattern(A, key)
 
 
 class OrderedSolver:
@@ -175,11 +188,9 @@ class OrderedSolver:
         numpy.ndarray or None
             The solution, or ``None`` if ``A`` is singular.
         """
-        A = _as_csc(A)
+        A, same = _prepared(A, self._key)
         self.factorisations += 1
-        if not A.has_sorted_indices:
-            A = A.sorted_indices()
-        if not _has_pattern(A, self._key):
+        if not same:
             key = _fingerprint(A)
             ordering = _ORDERINGS.get(key)   # the pattern of another solver's matrices (same mesh)
             if ordering is None:
@@ -255,15 +266,13 @@ class LDLSolver:
         Returns the LDL^T's solution when it meets ``|A x - b| <= 1e-8 |b|``, else SuperLU's
         (``None`` if SuperLU finds ``A`` singular).
         """
-        A = _as_csc(A)
+        A, same = _prepared(A, self._key)
         self.factorisations += 1
-        if not A.has_sorted_indices:
-            A = A.sorted_indices()
         x = None
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")   # overflow in an unpivoted factorisation: checked below
             try:
-                if _has_pattern(A, self._key):
+                if same:
                     self._ldl.update(self._upper_part(A), upper=True)
                 else:
                     self._analyse(A)
@@ -290,6 +299,6 @@ class LinearSolver(Protocol):
 SOLVERS = {"ldl": LDLSolver, "superlu": OrderedSolver}
 
 
-def linear_solver(name: str = "ldl") -> Union[LDLSolver, OrderedSolver]:
+def linear_solver(name: str = "ldl") -> LinearSolver:
     """A new solver of the kind ``name`` (a key of :data:`SOLVERS`)."""
     return SOLVERS[name]()

@@ -184,6 +184,11 @@ def _mirrored(pts, sign: int) -> np.ndarray:
     return pts if sign > 0 else pts[::-1]
 
 
+def _edc_tendon_end(lm: dict, divides: float | None) -> float:
+    """Distal end [m] of the EDC tendon proper: the hood's start, or where the EDC divides within it."""
+    return lm["hood_start"] if divides is None else divides
+
+
 def pattern_polygons(anatomy, geometry) -> dict[str, list[np.ndarray]]:
     """Counter-clockwise (x, s) polygons [m] of each region, before union and fragmenting."""
     g, lm = geometry, landmarks(anatomy, geometry)
@@ -215,7 +220,7 @@ def pattern_polygons(anatomy, geometry) -> dict[str, list[np.ndarray]]:
     cb, ts = g.central_band_width / 2, half_ts
     # the EDC ends at the hood, or runs through it and divides (central band and lateral slips)
     divides = edc_division(anatomy, g)
-    edc_to, band_from = (lm["hood_start"], lm["hood_end"]) if divides is None else (divides, divides)
+    edc_to, band_from = _edc_tendon_end(lm, divides), lm["hood_end"] if divides is None else divides
 
     def lateral_slip(sign):
         # from the EDC tendon's edge, as wide as a lateral band, obliquely to the band's start
@@ -248,9 +253,7 @@ def geometry_problems(anatomy, geometry, spring_groups: Collection[str] = ()) ->
     set only some geometries have (the junctura).
     """
     g, lm = geometry, landmarks(anatomy, geometry)
-    divides = edc_division(anatomy, g)
-    # the EDC tendon proper: up to the hood, or through it when it divides there
-    edc_to = lm["hood_start"] if divides is None else divides
+    edc_to = _edc_tendon_end(lm, edc_division(anatomy, g))
     mm = lambda v: f"{v * 1e3:g}"  # noqa: E731
     rules = [(lm["edc_end"] < lm["hood_start"], "edc_start must exceed hood_proximal"),
              (lm["hood_end"] < lm["cs_start"], "the central slip must start distal to the hood"),

@@ -347,27 +347,39 @@ def _strip_tangents(seed: int, count: int = 3):
     return tangents, rng.standard_normal(free.size)
 
 
+def _count_analyses(monkeypatch) -> list:
+    """A list that grows by one at each SuperLU ordering or QDLDL symbolic analysis (no ordering kept
+    from another test)."""
+    import fem.linear
+    from fem.cache import Recent
+    analyses = []
+    ordering = fem.linear._ordering
+    monkeypatch.setattr(fem.linear, "_ORDERINGS", Recent(4))
+    monkeypatch.setattr(fem.linear, "_ordering", lambda A: analyses.append(1) or ordering(A))
+
+    class Counted(fem.linear.qdldl.Solver):
+        def __init__(self, *args, **kwargs):
+            analyses.append(1)
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(fem.linear.qdldl, "Solver", Counted)
+    return analyses
+
+
 @pytest.mark.parametrize("kind", [OrderedSolver, LDLSolver])
-def test_linear_solvers_reuse_their_analysis_and_match_a_direct_solve(kind):
+def test_linear_solvers_reuse_their_analysis_and_match_a_direct_solve(kind, monkeypatch):
+    analyses = _count_analyses(monkeypatch)
     tangents, b = _strip_tangents(3)
     solver = kind()
     for K in tangents:   # three tangents of one pattern: the ordering (analysis) of the first is reused
         x = solver.solve(K, b)
         assert np.linalg.norm(K @ x - b) <= 1e-9 * np.linalg.norm(b)
         np.testing.assert_allclose(x, factorise(K).solve(b), rtol=1e-8, atol=1e-12 * np.abs(x).max())
-    assert solver.factorisations == 3
+    assert solver.factorisations == 3 and len(analyses) == 1
 
 
 def test_ldl_solver_gives_the_bits_of_a_fresh_analysis_and_falls_back_where_a_pivot_vanishes(monkeypatch):
-    import fem.linear
-    analyses = []
-
-    class Counted(fem.linear.qdldl.Solver):   # counts QDLDL's symbolic analyses
-        def __init__(self, *args, **kwargs):
-            analyses.append(1)
-            super().__init__(*args, **kwargs)
-
-    monkeypatch.setattr(fem.linear.qdldl, "Solver", Counted)
+    analyses = _count_analyses(monkeypatch)
     tangents, b = _strip_tangents(4)
     solver = LDLSolver()
     for K in tangents:

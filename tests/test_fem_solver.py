@@ -231,7 +231,7 @@ def test_models_of_one_mesh_share_the_tangent_pattern_and_its_ordering(monkeypat
     """A sweep builds one model per case: the sparsity pattern and SuperLU's fill-reducing ordering
     depend on the mesh alone, so the second model of the mesh neither assembles the pattern nor
     orders it again, and its solution is the one it gets without the caches, bit for bit (with
-    SuperLU chosen; the LDL^T's analysis is per solve: the next test)."""
+    SuperLU chosen: the LDL^T analyses the pattern anew in each posture solve)."""
     import fem.linear
     import fem.model
     from fem.solve import solve_posture
